@@ -16,8 +16,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from reachboom_gym.model.dynamics import check_model, dynamics, dynamics_jacobians
+from reachboom_gym.model.dynamics import TORQUE_MODELS, check_model, dynamics, dynamics_jacobians
 from reachboom_gym.model.params import BoomParams
+from reachboom_gym.model.scalar import rk4_scalar, torque_constants
 
 FloatArray = NDArray[np.float64]
 
@@ -62,6 +63,10 @@ def discrete_step(
         q, v = x[..., :3], x[..., 3:]
         return np.concatenate((q + dt * v + (0.5 * dt * dt) * u, v + dt * u), axis=-1)
     h = dt / substeps
+    if x.shape == (6,) and u.shape == (3,):  # one state: Python floats (see reachboom_gym.model.scalar)
+        out = rk4_scalar(x.tolist(), u.tolist(), h, int(substeps), torque_constants(params, model))
+        if out is not None:
+            return np.array(out)
     for _ in range(substeps):
         k1 = dynamics(x, u, params, model)
         k2 = dynamics(x + 0.5 * h * k1, u, params, model)
@@ -82,11 +87,33 @@ def rollout(
     """States (..., N + 1, 6) from x0 (..., 6) under inputs us (..., N, 3) held dt s each."""
     x = np.asarray(x0, dtype=float)
     us = np.asarray(us, dtype=float)
+    if x.shape == (6,) and us.ndim == 2 and us.shape[1] == 3 and check_model(model) in TORQUE_MODELS:
+        fast = _rollout_scalar(x, us, dt, params, model, substeps)
+        if fast is not None:
+            return fast
     out = [x]
     for k in range(us.shape[-2]):
         x = discrete_step(x, us[..., k, :], dt, params, model, substeps)
         out.append(x)
     return np.stack(out, axis=-2)
+
+
+def _rollout_scalar(
+    x0: FloatArray, us: FloatArray, dt: float, params: BoomParams, model: str, substeps: int
+) -> FloatArray | None:
+    """:func:`rollout` of one state in Python floats; None if a step needs the batched path."""
+    _check_dt(dt, substeps)
+    k = torque_constants(params, model)
+    h = dt / substeps
+    x = x0.tolist()
+    out = [x]
+    for u in us.tolist():
+        nxt = rk4_scalar(x, u, h, int(substeps), k)
+        if nxt is None:
+            return None
+        x = nxt
+        out.append(x)
+    return np.array(out)
 
 
 def linearize(

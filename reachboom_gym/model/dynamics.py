@@ -41,6 +41,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from reachboom_gym.model.kinematics import direction_derivatives
 from reachboom_gym.model.params import BoomParams
+from reachboom_gym.model.scalar import torque_constants
+
+_R2 = 1.0 / np.sqrt(2.0)
 
 FloatArray = NDArray[np.float64]
 
@@ -178,11 +181,50 @@ def dynamics(x: ArrayLike, u: ArrayLike, params: BoomParams, model: str = "accel
 
 
 def _torque_qdd(x: FloatArray, u: FloatArray, params: BoomParams, model: str) -> FloatArray:
-    m = mass_diagonal(x[..., :3], params, model)
-    rhs = u - gravity_torque(x[..., :3], params)
-    if model == "lagrangian":
-        rhs = rhs - _coriolis_terms(x, params)[0]
-    return rhs / _checked_mass(m)
+    """qdd = M^-1 (u - G - C), (..., 3), for a torque model.
+
+    The equations of :func:`mass_diagonal`, :func:`gravity_torque` and :func:`coriolis` written out on
+    scalar arrays (no stacking); the single-state path :func:`reachboom_gym.model.scalar.qdd_scalar`
+    is the same arithmetic in Python floats.
+    """
+    k = torque_constants(params, model)
+    alpha, beta, lam, mee = k.alpha, k.beta, k.lam, k.mee
+    gx, gy, gz = k.gx, k.gy, k.gz
+    t1, t2, d3 = x[..., 0], x[..., 1], x[..., 2]
+    ir = (alpha + beta * d3) * d3 * d3
+    s2t = np.sin(2.0 * t2)
+    h = 0.5 * (1.0 - s2t)
+    m1 = ir * h + k.a0
+    m2 = ir + k.a1
+    m3 = mee + lam * d3 + k.a2
+    if not (np.all(m1 > 0.0) and np.all(m2 > 0.0) and np.all(m3 > 0.0)):
+        _checked_mass(np.zeros(1))
+    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+    cp, cm = c1 + 1.0, c1 - 1.0
+    ux = 0.5 * (s2 * cp - c2 * cm)
+    uy = -s1 * (c2 - s2) * _R2
+    uz = 0.5 * (c2 * cp - s2 * cm)
+    gu = gx * ux + gy * uy + gz * uz
+    g1 = _R2 * (gx * (-uy) + gy * (ux - uz) + gz * uy)  # g . du/dtheta1, du/dtheta1 = z1 x u
+    g2 = gx * (0.5 * (c2 * cp + s2 * cm)) + gy * (s1 * (c2 + s2) * _R2) + gz * (0.5 * (-s2 * cp - c2 * cm))
+    kk = mee * d3 + 0.5 * lam * d3 * d3
+    dk = mee + lam * d3
+    out = np.empty(np.broadcast_shapes(x.shape[:-1], u.shape[:-1]) + (3,))
+    r1 = u[..., 0] + g1 * kk
+    r2 = u[..., 1] + g2 * kk
+    r3 = u[..., 2] + gu * dk
+    if k.coriolis:
+        w1, w2, w3 = x[..., 3], x[..., 4], x[..., 5]
+        dir_ = (2.0 * alpha + 3.0 * beta * d3) * d3
+        m11_2 = -ir * np.cos(2.0 * t2)
+        m11_3 = dir_ * h
+        r1 = r1 - (m11_2 * w2 + m11_3 * w3) * w1
+        r2 = r2 - (dir_ * w3 * w2 - 0.5 * m11_2 * w1 * w1)
+        r3 = r3 - (0.5 * lam * w3 * w3 - 0.5 * (m11_3 * w1 * w1 + dir_ * w2 * w2))
+    out[..., 0] = r1 / m1
+    out[..., 1] = r2 / m2
+    out[..., 2] = r3 / m3
+    return out
 
 
 def _checked_mass(m: FloatArray) -> FloatArray:
