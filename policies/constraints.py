@@ -9,7 +9,7 @@ the dynamics, and reports the largest g per constraint name over the trajectory.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -59,6 +59,7 @@ class BendingMomentConstraint:
     model: str = "lagrangian"
     moment_max: float | None = None
     name: str = "bending_moment"
+    _memo: dict[str, FloatArray] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_model(self.model)
@@ -73,5 +74,38 @@ class BendingMomentConstraint:
     def evaluate(self, xs: FloatArray, us: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """g = |M_root| - M_max (N+1, 1) in N*m and its Jacobians (N+1, 1, 6), (N+1, 1, 3)."""
         xs, us = _check_traj(xs, us)
-        m, gx, gu = bending_moment_jacobians(xs, us, self.params, self.model)
+        m, gx, gu = self._moment_jacobians(xs, us)
         return (m - self.limit)[:, None], gx[:, None, :], gu[:, None, :]
+
+    def _moment_jacobians(self, xs: FloatArray, us: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """|M_root| (K,), d/dx (K, 6), d/du (K, 3), reusing rows equal to the previous call's.
+
+        The evaluation is pointwise, so a row (x_k, u_k) equal to a row of the previous call has the
+        same value bit for bit. An MPC step evaluates the previous plan shifted by one step (row k of
+        the new trajectory is row k + 1 of the last, only the measured first state is new), and an SCP
+        iteration re-evaluates its accepted iterate: those rows are taken from the previous call.
+        """
+        rows = np.concatenate((xs, us), axis=1)
+        memo = self._memo
+        prev = memo.get("rows")
+        if prev is None or prev.shape != rows.shape:
+            out = bending_moment_jacobians(xs, us, self.params, self.model)
+        else:
+            k = rows.shape[0]
+            for cand in (np.minimum(np.arange(k) + 1, k - 1), np.arange(k)):  # shifted, same
+                same = np.all(rows == prev[cand], axis=1)
+                if np.count_nonzero(same) > k // 2:
+                    break
+            else:
+                same[:] = False
+            if np.all(same):
+                out = (memo["m"][cand], memo["gx"][cand], memo["gu"][cand])
+            elif not np.any(same):
+                out = bending_moment_jacobians(xs, us, self.params, self.model)
+            else:
+                new = ~same
+                m, gx, gu = memo["m"][cand], memo["gx"][cand], memo["gu"][cand]
+                m[new], gx[new], gu[new] = bending_moment_jacobians(xs[new], us[new], self.params, self.model)
+                out = (m, gx, gu)
+        memo.update(rows=rows, m=out[0], gx=out[1], gu=out[2])
+        return out[0].copy(), out[1].copy(), out[2].copy()  # the memo stays private

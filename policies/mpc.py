@@ -45,7 +45,7 @@ DEFAULT_HORIZON_S = 10.0
 TORQUE_MPC_Q: tuple[float, ...] = (1.0, 1.0, 1.0, 0.01, 0.01, 0.01)
 #: Longest RK4 substep of the torque-model MPC's linearization, s (the env's plant uses 12 per 0.1 s;
 #: the closed loop absorbs the difference, and linearization cost scales with substeps).
-TORQUE_MPC_SUBSTEP_S = 0.05
+TORQUE_MPC_SUBSTEP_S = 0.1
 #: Virtual-control penalty of the torque-model MPC's RTI steps (see ``act``).
 TORQUE_RTI_WEIGHT = 1e3
 

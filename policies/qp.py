@@ -34,6 +34,8 @@ IntArray = NDArray[np.int64]
 
 #: Solver back ends of the fast path.
 QP_SOLVERS: tuple[str, ...] = ("piqp", "osqp")
+#: PIQP recomputes its data scaling on every this many updates (reuses it in between).
+RESCALE_INTERVAL = 10
 
 
 class _Pattern:
@@ -128,6 +130,7 @@ class SparseScpQP:
             self.lo[self.is_ :] = 0.0
         self.eps, self.max_iter = float(eps), int(max_iter)
         self._solver: Any = None
+        self._updates = 0
         self._matrices_dirty = True
         self._cost_dirty = True
 
@@ -266,6 +269,7 @@ class SparseScpQP:
             else:
                 s.setup(self.H, self.h, self.A_eq.matrix, self.b_eq, x_l=self.lo, x_u=self.hi)
             self._solver = s
+            self._updates = 0
         else:
             kw: dict[str, Any] = {"c": self.h, "b": self.b_eq, "x_l": self.lo, "x_u": self.hi}
             if self._cost_dirty:
@@ -276,6 +280,11 @@ class SparseScpQP:
                     kw["G"] = self.G.matrix
             if self.m:
                 kw["h_l"], kw["h_u"] = g_lo, self.g_hi
+            # Ruiz scaling of the data costs ~2/3 of an update; the matrices drift slowly between SCP
+            # iterations and MPC steps, so the scaling is recomputed every RESCALE_INTERVAL updates only
+            # (it changes the conditioning, not the problem: tolerances apply to the unscaled residuals)
+            self._updates += 1
+            self._solver.settings.preconditioner_reuse_on_update = self._updates % RESCALE_INTERVAL != 0
             self._solver.update(**kw)
         self._matrices_dirty = self._cost_dirty = False
         st = self._solver.solve()

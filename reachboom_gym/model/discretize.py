@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from reachboom_gym.model.dynamics import TORQUE_MODELS, check_model, dynamics, dynamics_jacobians
+from reachboom_gym.model.dynamics import TORQUE_MODELS, _torque_qdd_jac, check_model, dynamics
 from reachboom_gym.model.params import BoomParams
 from reachboom_gym.model.scalar import rk4_scalar, torque_constants
 
@@ -150,27 +150,43 @@ def linearize(
             np.broadcast_to(b, batch + (6, 3)).copy(),
             np.zeros(batch + (6,)),
         )
-    h = dt / substeps
+    return _linearize_torque(xs, us, dt / substeps, int(substeps), params, model)
+
+
+def _linearize_torque(
+    xs: FloatArray, us: FloatArray, h: float, substeps: int, params: BoomParams, model: str
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """RK4 map and its forward sensitivities for a torque model (see :func:`linearize`).
+
+    The sensitivities d x / d (x0, u) are kept as one (..., 6, 9) array S. With f = [qd, qdd(x, u)],
+    the stage derivative F_x S + [0 | F_u] is [S_qd; D S + [0 | diag(1/M)]] with D = d qdd / d x
+    (..., 3, 6): one batched (3, 6) @ (6, 9) product per RK4 stage, no (6, 6) Jacobian is formed.
+    """
+    batch = xs.shape[:-1]
+    idx = np.arange(3)
     x = xs
-    sx = np.broadcast_to(np.eye(6), batch + (6, 6)).copy()  # d x / d x0
-    su = np.zeros(batch + (6, 3))  # d x / d u
+    s = np.zeros(batch + (6, 9))
+    s[..., np.arange(6), np.arange(6)] = 1.0
+    hh, h6 = 0.5 * h, h / 6.0
+
+    def stage(xx: FloatArray, ss: FloatArray) -> tuple[FloatArray, FloatArray]:
+        qdd, dq, inv_m = _torque_qdd_jac(xx, us, params, model)
+        k = np.empty(batch + (6,))
+        k[..., :3] = xx[..., 3:]
+        k[..., 3:] = qdd
+        ks = np.empty(batch + (6, 9))
+        ks[..., :3, :] = ss[..., 3:, :]
+        np.matmul(dq, ss, out=ks[..., 3:, :])
+        ks[..., idx + 3, idx + 6] += inv_m
+        return k, ks
+
     for _ in range(substeps):
-        k1, f1x, f1u = dynamics_jacobians(x, us, params, model)
-        k1x, k1u = f1x @ sx, f1x @ su + f1u
-        x2 = x + 0.5 * h * k1
-        k2, f2x, f2u = dynamics_jacobians(x2, us, params, model)
-        k2x = f2x @ (sx + 0.5 * h * k1x)
-        k2u = f2x @ (su + 0.5 * h * k1u) + f2u
-        x3 = x + 0.5 * h * k2
-        k3, f3x, f3u = dynamics_jacobians(x3, us, params, model)
-        k3x = f3x @ (sx + 0.5 * h * k2x)
-        k3u = f3x @ (su + 0.5 * h * k2u) + f3u
-        x4 = x + h * k3
-        k4, f4x, f4u = dynamics_jacobians(x4, us, params, model)
-        k4x = f4x @ (sx + h * k3x)
-        k4u = f4x @ (su + h * k3u) + f4u
-        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        sx = sx + (h / 6.0) * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-        su = su + (h / 6.0) * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
-    c = x - np.einsum("...ij,...j->...i", sx, xs) - np.einsum("...ij,...j->...i", su, us)
+        k1, s1 = stage(x, s)
+        k2, s2 = stage(x + hh * k1, s + hh * s1)
+        k3, s3 = stage(x + hh * k2, s + hh * s2)
+        k4, s4 = stage(x + h * k3, s + h * s3)
+        x = x + h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        s = s + h6 * (s1 + 2.0 * s2 + 2.0 * s3 + s4)
+    sx, su = np.ascontiguousarray(s[..., :6]), np.ascontiguousarray(s[..., 6:])
+    c = x - (sx @ xs[..., None])[..., 0] - (su @ us[..., None])[..., 0]
     return sx, su, c

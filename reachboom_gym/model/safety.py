@@ -48,7 +48,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from reachboom_gym.model.dynamics import check_model, dynamics_jacobians
+from reachboom_gym.model.dynamics import _torque_qdd_jac, check_model, dynamics_jacobians
 from reachboom_gym.model.kinematics import Z1, direction_derivatives
 from reachboom_gym.model.params import BoomParams
 
@@ -147,47 +147,84 @@ def root_moment_jacobians(
         (M (..., 3) N*m, dM/dx (..., 3, 6), dM/du (..., 3, 3)).
     """
     x, u = _broadcast(x, u)
-    f, fx, fu = dynamics_jacobians(x, u, params, check_model(model))
-    qdd = f[..., 3:]
-    dqdd_dx, dqdd_du = fx[..., 3:, :], fu[..., 3:, :]
+    qdd, dqdd_dx, dqdd_du = _qdd_and_jacobians(x, u, params, check_model(model))
+    batch = x.shape[:-1]
 
     uu, _, t = direction_derivatives(x[..., 0], x[..., 1])
     w1, w2, w3 = (x[..., i : i + 1] for i in (3, 4, 5))
     a1, a2 = qdd[..., 0:1], qdd[..., 1:2]
-    ku, kt = _kv(uu), _kv(t)
-    kku, kkt = _kv(ku), _kv(kt)
-    kkku = _kv(kku)
+    kt_ = _K.T
+    ku, kt = uu @ kt_, t @ kt_
+    kku, kkt = ku @ kt_, kt @ kt_
+    kkku = kku @ kt_
     udot = w1 * ku + w2 * t
-    uddot = a1 * ku + a2 * t + w1 * w1 * kku + 2.0 * w1 * w2 * kt - w2 * w2 * uu
+    w11, w12, w22 = w1 * w1, 2.0 * w1 * w2, w2 * w2
+    uddot = a1 * ku + a2 * t + w11 * kku + w12 * kt - w22 * uu
     d3 = x[..., 2:3]
-    s1, s2 = mass_moments(d3, params)
-    ds1 = params.ee_mass + params.boom_density * d3
-    ds2 = 2.0 * params.ee_mass * d3 + params.boom_density * d3 * d3
+    lam, mee = params.boom_density, params.ee_mass
+    s1 = mee * d3 + 0.5 * lam * d3 * d3
+    s2 = mee * d3 * d3 + lam * d3**3 / 3.0
+    ds1 = mee + lam * d3
+    ds2 = 2.0 * mee * d3 + lam * d3 * d3
     g = params.gravity_vector
-    f_vec = s1 * (2.0 * w3 * udot - g) + s2 * uddot
-    m = np.cross(uu, f_vec)
-
-    # explicit partials of F (qdd held fixed), then dM = du x F + u x dF
-    udot_1 = w1 * kku + w2 * kt
-    uddot_1 = a1 * kku + a2 * kt + w1 * w1 * kkku + 2.0 * w1 * w2 * kkt - w2 * w2 * ku
-    udot_2 = w1 * kt - w2 * uu
-    uddot_2 = a1 * kt - a2 * uu + w1 * w1 * kkt - 2.0 * w1 * w2 * ku - w2 * w2 * t
-    df = {
-        0: s1 * 2.0 * w3 * udot_1 + s2 * uddot_1,
-        1: s1 * 2.0 * w3 * udot_2 + s2 * uddot_2,
-        2: ds1 * (2.0 * w3 * udot - g) + ds2 * uddot,
-        3: 2.0 * s1 * w3 * ku + s2 * (2.0 * w1 * kku + 2.0 * w2 * kt),
-        4: 2.0 * s1 * w3 * t + s2 * (2.0 * w1 * kt - 2.0 * w2 * uu),
-        5: 2.0 * s1 * udot,
-    }
-    cols = [np.cross(uu, df[j]) for j in range(6)]
-    cols[0] = cols[0] + np.cross(ku, f_vec)
-    cols[1] = cols[1] + np.cross(t, f_vec)
-    dm_dx = np.stack(cols, axis=-1)
-    dm_dqdd = np.stack((np.cross(uu, s2 * ku), np.cross(uu, s2 * t), np.zeros_like(uu)), axis=-1)
-    dm_dx = dm_dx + dm_dqdd @ dqdd_dx
-    dm_du = dm_dqdd @ dqdd_du
+    s1w3 = 2.0 * s1 * w3
+    f_lin = 2.0 * w3 * udot - g
+    # columns crossed with u on the left: F, dF/dx_j (qdd held fixed, j = 0..5), dF/dqdd_1, dF/dqdd_2
+    cols = np.empty(batch + (3, 9))
+    cols[..., 0] = s1 * f_lin + s2 * uddot
+    cols[..., 1] = s1w3 * (w1 * kku + w2 * kt) + s2 * (a1 * kku + a2 * kt + w11 * kkku + w12 * kkt - w22 * ku)
+    cols[..., 2] = s1w3 * (w1 * kt - w2 * uu) + s2 * (a1 * kt - a2 * uu + w11 * kkt - w12 * ku - w22 * t)
+    cols[..., 3] = ds1 * f_lin + ds2 * uddot
+    cols[..., 4] = s1w3 * ku + (2.0 * s2) * (w1 * kku + w2 * kt)
+    cols[..., 5] = s1w3 * t + (2.0 * s2) * (w1 * kt - w2 * uu)
+    cols[..., 6] = (2.0 * s1) * udot
+    cols[..., 7] = s2 * ku
+    cols[..., 8] = s2 * t
+    crossed = _skew(uu) @ cols  # u x (every column)
+    m = crossed[..., 0]
+    f_vec = cols[..., 0]
+    dm_dx = crossed[..., 1:7].copy()
+    dm_dx[..., 0] += _cross(ku, f_vec)  # du/dtheta1 x F
+    dm_dx[..., 1] += _cross(t, f_vec)  # du/dtheta2 x F
+    dm_dqdd = crossed[..., 7:9]  # d3_ddot does not bend the boom
+    dm_dx += dm_dqdd @ dqdd_dx[..., :2, :]
+    dm_du = dm_dqdd @ dqdd_du[..., :2, :]
     return m, dm_dx, dm_du
+
+
+def _qdd_and_jacobians(
+    x: FloatArray, u: FloatArray, params: BoomParams, model: str
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """qdd (..., 3), d qdd / dx (..., 3, 6), d qdd / du (..., 3, 3) of the named model."""
+    if model == "accel":
+        batch = x.shape[:-1]
+        return np.array(u, dtype=float), np.zeros(batch + (3, 6)), np.broadcast_to(np.eye(3), batch + (3, 3))
+    qdd, dqdd_dx, inv_m = _torque_qdd_jac(x, u, params, model)
+    dqdd_du = np.zeros(x.shape[:-1] + (3, 3))
+    idx = np.arange(3)
+    dqdd_du[..., idx, idx] = inv_m
+    return qdd, dqdd_dx, dqdd_du
+
+
+def _skew(v: FloatArray) -> FloatArray:
+    """[v]x (..., 3, 3) with [v]x w = v x w, for v (..., 3)."""
+    out = np.zeros(v.shape + (3,))
+    v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+    out[..., 0, 1], out[..., 0, 2] = -v2, v1
+    out[..., 1, 0], out[..., 1, 2] = v2, -v0
+    out[..., 2, 0], out[..., 2, 1] = -v1, v0
+    return out
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """a x b for (..., 3) arrays (np.cross without its axis bookkeeping)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
 
 
 def bending_moment_jacobians(
@@ -204,10 +241,10 @@ def bending_moment_jacobians(
         (|M| (...) N*m, d|M|/dx (..., 6), d|M|/du (..., 3)).
     """
     m, dm_dx, dm_du = root_moment_jacobians(x, u, params, model)
-    norm = np.linalg.norm(m, axis=-1)
-    unit = m / np.where(norm > 0.0, norm, 1.0)[..., None]
-    grad_x = np.einsum("...i,...ij->...j", unit, dm_dx)
-    grad_u = np.einsum("...i,...ij->...j", unit, dm_du)
+    norm = np.sqrt(np.sum(m * m, axis=-1))
+    unit = (m / np.where(norm > 0.0, norm, 1.0)[..., None])[..., None, :]
+    grad_x = (unit @ dm_dx)[..., 0, :]
+    grad_u = (unit @ dm_du)[..., 0, :]
     return norm, grad_x, grad_u
 
 

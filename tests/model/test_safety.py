@@ -38,7 +38,7 @@ def _fd(fun, x: np.ndarray, eps: float = 1e-6) -> np.ndarray:
 @given(x=state, u=inputs)
 def test_moment_jacobians_match_finite_differences(model: str, x: np.ndarray, u: np.ndarray) -> None:
     m, mx, mu = root_moment_jacobians(x, u, MARS, model)
-    np.testing.assert_allclose(m, root_moment(x, u, MARS, model))
+    np.testing.assert_allclose(m, root_moment(x, u, MARS, model), rtol=1e-12, atol=1e-12)
     fdx = _fd(lambda xx: root_moment(xx, u, MARS, model), x)
     fdu = _fd(lambda uu: root_moment(x, uu, MARS, model), u)
     scale = 1.0 + np.abs(fdx).max()
@@ -50,7 +50,7 @@ def test_moment_jacobians_match_finite_differences(model: str, x: np.ndarray, u:
 @given(x=state, u=inputs)
 def test_norm_gradient_matches_finite_differences(model: str, x: np.ndarray, u: np.ndarray) -> None:
     norm, gx, gu = bending_moment_jacobians(x, u, EARTH, model)
-    np.testing.assert_allclose(norm, bending_moment(x, u, EARTH, model))
+    np.testing.assert_allclose(norm, bending_moment(x, u, EARTH, model), rtol=1e-12, atol=1e-12)
     if norm < 1e-3:  # the norm is not differentiable at 0
         return
     fdx = _fd(lambda xx: bending_moment(xx, u, EARTH, model), x)
@@ -167,3 +167,34 @@ def test_bad_shapes_raise() -> None:
         root_moment(np.zeros(5), np.zeros(3), MARS)
     with pytest.raises(ValueError, match="u must have shape"):
         root_moment(np.zeros(6), np.zeros(2), MARS)
+
+
+def test_constraint_reuses_shifted_rows_bit_for_bit() -> None:
+    """The MPC pattern (previous plan shifted by one, new first state) and partial overlaps."""
+    rng = np.random.default_rng(5)
+    n = 30
+    xs = np.column_stack(
+        (rng.uniform(-2, 2, n), rng.uniform(-1.2, 0.6, n), rng.uniform(0.1, 1.9, n), rng.normal(size=(n, 3)))
+    )
+    us = rng.normal(size=(n, 3))
+    con = BendingMomentConstraint(MARS, "lagrangian")
+    fresh = BendingMomentConstraint(MARS, "lagrangian")
+    con.evaluate(xs, us)
+    shifted_x = np.vstack((xs[1:], xs[-1:]))
+    shifted_u = np.vstack((us[1:], us[-1:]))
+    shifted_x[0] = [0.1, -0.3, 0.8, 0.2, 0.0, -0.1]  # the measured state
+    variants = [(shifted_x, shifted_u), (shifted_x, shifted_u), (xs, us)]
+    changed_x = xs.copy()
+    changed_x[::3, 3] += 0.1  # a third of the rows changed
+    variants.append((changed_x, us))
+    variants.append((xs[::-1].copy(), us))  # nothing in common (row order reversed)
+    for vx, vu in variants:
+        got = con.evaluate(vx, vu)
+        want = fresh.evaluate(vx, vu)
+        fresh._memo.clear()
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_array_equal(a, b)
+    # what the caller gets is its own copy: writing into it does not change later answers
+    g, gx, _ = con.evaluate(xs, us)
+    gx[:] = 0.0
+    np.testing.assert_array_equal(con.evaluate(xs, us)[1], fresh.evaluate(xs, us)[1])

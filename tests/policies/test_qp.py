@@ -62,3 +62,23 @@ def test_constraint_jacobian_of_test_helper_is_consistent() -> None:
     g, gx, _ = MaxHeight(1.0).evaluate(xs, np.zeros((1, 3)))
     assert g[0, 0] == pytest.approx(forward_kinematics(q)[0, 2] - 1.0)
     np.testing.assert_allclose(gx[0, 0, :3], jacobian(q)[0, 2])
+
+
+def test_reused_scaling_gives_the_solutions_of_fresh_solvers() -> None:
+    """PIQP's data scaling is recomputed only every RESCALE_INTERVAL updates: same solutions."""
+    from policies.qp import RESCALE_INTERVAL
+
+    params = BoomParams.with_gravity("mars")
+    kw = dict(dynamics="lagrangian", params=params, u_max=params.torque_max, N=20)
+    planner = SCPPlanner(ScpConfig(**kw))
+    rng = np.random.default_rng(2)
+    for k in range(RESCALE_INTERVAL + 3):
+        xs, us = planner.initial_guess(X0, XG)
+        us = us + 0.2 * rng.uniform(-1, 1, us.shape) * np.array(params.torque_max)
+        xs = planner._rollout(X0, us)
+        st, xn, un, lin, _, _ = planner.solve_subproblem(X0, XG, xs, us, 0.1)
+        ref = SCPPlanner(ScpConfig(**kw))  # a new QP: set up and scaled for this problem
+        st_r, xr, ur, lin_r, _, _ = ref.solve_subproblem(X0, XG, xs, us, 0.1)
+        assert st == st_r == "solved", k
+        assert abs(lin - lin_r) <= 1e-7 * max(1.0, abs(lin_r)), (k, lin, lin_r)
+    assert planner._qp is not None and planner._qp._updates == RESCALE_INTERVAL + 2
