@@ -43,9 +43,15 @@ DEFAULT_HORIZON_S = 10.0
 #: 0.31 m short costs Q_33 * 0.31^2 = 2e-4 per step, less than accelerating its 9.4 kg reflected mass
 #: now), so the boom never deploys; measured on ReachBoomTorque-v0 (mars, seed 0).
 TORQUE_MPC_Q: tuple[float, ...] = (1.0, 1.0, 1.0, 0.01, 0.01, 0.01)
-#: Longest RK4 substep of the torque-model MPC's linearization, s (the env's plant uses 12 per 0.1 s;
-#: the closed loop absorbs the difference, and linearization cost scales with substeps).
+#: Longest RK4 substep of the torque-model MPC's linearization, s: one RK4 step per 0.1 s control
+#: period (the env's plant uses 12; the closed loop absorbs the difference). Measured on
+#: ReachBoomTorque-v0 earth and mars, seeds 0-3: the same episodes (successes, steps, worst torque, speed
+#: and bending margins to 1e-5) as with 0.05 s, at half the linearization cost.
 TORQUE_MPC_SUBSTEP_S = 0.1
+#: PIQP tolerance of the torque-model MPC's QPs. One RTI step solves one QP of an unfinished SQP, whose
+#: linearization error is far above 1e-6; the planner's 1e-9 costs 2 more interior-point iterations
+#: (14 vs 12, ~0.5 ms) per step. Measured: the same episodes as with 1e-9 (earth, mars, seeds 0-3).
+TORQUE_MPC_QP_EPS = 1e-6
 #: Virtual-control penalty of the torque-model MPC's RTI steps (see ``act``).
 TORQUE_RTI_WEIGHT = 1e3
 
@@ -151,6 +157,8 @@ class MPCPolicy(BasePolicy):
             # start at a joint stop (d3 = d_min) otherwise collapses the trust region (measured, mars)
             overrides.setdefault("feedback_rollout", False)
             overrides.setdefault("substeps", max(1, int(np.ceil(cfg.dt / TORQUE_MPC_SUBSTEP_S - 1e-9))))
+            if overrides.get("solver", "piqp") == "piqp":
+                overrides.setdefault("solver_eps", TORQUE_MPC_QP_EPS)
         planner = SCPPlanner(ScpConfig.from_env_config(cfg, **overrides))
         return cls(
             planner, iterations_per_step, cold_iterations, brake_gain, arrival, min_arrival_steps,
