@@ -151,7 +151,7 @@ def test_mpc_runs_the_torque_env_within_limits() -> None:
     pol = MPCPolicy.from_env(env, horizon_s=5.0, Q=PAPER_Q)  # paper weights (default: TORQUE_MPC_Q)
     c = pol.planner.config
     assert c.dynamics == "lagrangian" and c.virtual_control and c.speed_limits and pol.arrival == "fixed"
-    assert c.substeps == 2  # 0.05 s linearization substeps (policies.mpc.TORQUE_MPC_SUBSTEP_S; env: 12)
+    assert c.substeps == 1  # one 0.1 s RK4 step per period (policies.mpc.TORQUE_MPC_SUBSTEP_S; env: 12)
     obs, info = env.reset(seed=0, options=paper_reach_suite()[0].options)
     d0 = info["distance"]
     arrivals = []
