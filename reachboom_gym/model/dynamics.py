@@ -36,6 +36,8 @@ d3 and on the rod's centre of mass at d3 / 2.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -262,6 +264,33 @@ def dynamics_jacobians(
     return np.concatenate((x[..., 3:], qdd), axis=-1), fx, fu
 
 
+@lru_cache(maxsize=16)
+def _gravity_coefficients(gx: float, gy: float, gz: float) -> FloatArray:
+    """C (6, 5): [g.u, g.du/dt1, g.du/dt2, g.d2u/dt1^2, g.d2u/dt1dt2] = [c2, s2, c1c2, c1s2, s1c2, s1s2] C.
+
+    Rows of each direction vector in that basis follow from the closed form of u (see kinematics),
+    du/dtheta1 = z1 x u, d2u/dtheta1^2 = z1 (z1 . u) - u and d2u/dtheta1 dtheta2 = z1 x du/dtheta2.
+    """
+    r = 1.0 / np.sqrt(2.0)
+    vectors = np.array(
+        [
+            # u
+            [[0.5, 0.5, -0.5, 0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, -r, r], [0.5, 0.5, 0.5, -0.5, 0.0, 0.0]],
+            # du/dtheta1
+            [[0.0, 0.0, 0.0, 0.0, 0.5, -0.5], [0.0, 0.0, -r, r, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, -0.5, 0.5]],
+            # du/dtheta2
+            [[0.5, -0.5, 0.5, 0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, r, r], [0.5, -0.5, -0.5, -0.5, 0.0, 0.0]],
+            # d2u/dtheta1^2
+            [[0.0, 0.0, 0.5, -0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, r, -r], [0.0, 0.0, -0.5, 0.5, 0.0, 0.0]],
+            # d2u/dtheta1 dtheta2
+            [[0.0, 0.0, 0.0, 0.0, -0.5, -0.5], [0.0, 0.0, r, r, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.5, 0.5]],
+        ]
+    )  # (5 vectors, 3 axes, 6 basis functions)
+    out = np.einsum("vab,a->bv", vectors, np.array([gx, gy, gz]))
+    out.setflags(write=False)
+    return out
+
+
 def _torque_qdd_jac(
     x: FloatArray, u: FloatArray, params: BoomParams, model: str
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -269,10 +298,8 @@ def _torque_qdd_jac(
 
     Written with scalar arrays assigned in place (no stacking): this is the hot path of the planner.
     """
-    alpha, beta = _inertia_coeffs(params, model)
-    lam, mee = params.boom_density, params.ee_mass
-    a = params.armature
-    gx, gy, gz = params.gravity_vector
+    kc = torque_constants(params, model)
+    alpha, beta, lam, mee = kc.alpha, kc.beta, kc.lam, kc.mee
     t1, t2, d3 = x[..., 0], x[..., 1], x[..., 2]
     w1, w2, w3 = x[..., 3], x[..., 4], x[..., 5]
 
@@ -281,32 +308,24 @@ def _torque_qdd_jac(
     ddir = 2.0 * alpha + 6.0 * beta * d3
     s2t, c2t = np.sin(2.0 * t2), np.cos(2.0 * t2)
     h = 0.5 * (1.0 - s2t)
-    m1 = ir * h + a[0]
-    m2 = ir + a[1]
-    m3 = mee + lam * d3 + a[2]
+    m1 = ir * h + kc.a0
+    m2 = ir + kc.a1
+    m3 = mee + lam * d3 + kc.a2
     if not (np.all(m1 > 0.0) and np.all(m2 > 0.0) and np.all(m3 > 0.0)):
         _checked_mass(np.zeros(1))
     i1, i2, i3 = 1.0 / m1, 1.0 / m2, 1.0 / m3
 
-    # g . u and its derivatives, from the closed forms of u(theta1, theta2) (see kinematics).
+    # g . u and its derivatives (du/dtheta1, du/dtheta2, d2u/dtheta1^2, d2u/dtheta1 dtheta2) are linear
+    # in the six products [c2, s2, c1 c2, c1 s2, s1 c2, s1 s2] (closed forms of u in kinematics)
     c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
-    r2 = 1.0 / np.sqrt(2.0)
-    cp, cm = c1 + 1.0, c1 - 1.0
-    ux = 0.5 * (s2 * cp - c2 * cm)
-    uy = -s1 * (c2 - s2) * r2
-    uz = 0.5 * (c2 * cp - s2 * cm)
-    gu = gx * ux + gy * uy + gz * uz
-    # du/dtheta1 = z1 x u
-    g1 = r2 * (gx * (-uy) + gy * (ux - uz) + gz * uy)
-    # du/dtheta2
-    d2x = 0.5 * (c2 * cp + s2 * cm)
-    d2y = s1 * (c2 + s2) * r2
-    d2z = 0.5 * (-s2 * cp - c2 * cm)
-    g2 = gx * d2x + gy * d2y + gz * d2z
-    # d2u/dtheta1^2 = z1 (z1 . u) - u ;  d2u/dtheta1 dtheta2 = z1 x du2
-    z1u = r2 * (ux + uz)
-    g11 = r2 * z1u * (gx + gz) - gu
-    g12 = r2 * (gx * (-d2y) + gy * (d2x - d2z) + gz * d2y)
+    basis = np.empty(x.shape[:-1] + (6,))
+    basis[..., 0], basis[..., 1] = c2, s2
+    np.multiply(c1, c2, out=basis[..., 2])
+    np.multiply(c1, s2, out=basis[..., 3])
+    np.multiply(s1, c2, out=basis[..., 4])
+    np.multiply(s1, s2, out=basis[..., 5])
+    gdots = basis @ _gravity_coefficients(kc.gx, kc.gy, kc.gz)
+    gu, g1, g2, g11, g12 = (gdots[..., i] for i in range(5))
     k = mee * d3 + 0.5 * lam * d3 * d3
     dk = mee + lam * d3
 
