@@ -202,11 +202,17 @@ def run(budget: str) -> list[Row]:
     return rows
 
 
+def _load_avg() -> float:
+    """1-minute load average of this (shared) machine, for the speed rows."""
+    return round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else float("nan")
+
+
 def _speed_rows(small: bool) -> list[Row]:
     params = BoomParams.with_gravity("mars")
     x0, xg = paper_task(params)
     planner = make_planner(params, "lagrangian")
     times, iters = [], []
+    load0 = _load_avg()
     for _ in range(3 if small else 15):
         res = planner.plan(x0, xg)
         times.append(res.solve_time)
@@ -222,6 +228,8 @@ def _speed_rows(small: bool) -> list[Row]:
             t_fast <= 0.080,
             iterations=median([float(i) for i in iters]),
             status=res.status,
+            min_ms=1e3 * min(times),
+            load_avg_1min=load0,
         )
     ]
     slow = make_planner(params, "lagrangian", solver="cvxpy_rebuild")
@@ -238,14 +246,23 @@ def _speed_rows(small: bool) -> list[Row]:
             None,
             iterations=res_slow.iterations,
             speedup=t_slow / t_fast * (1.0 if not small else res.iterations / max(1, res_slow.iterations)),
+            load_avg_1min=_load_avg(),
         )
     )
     rows += _mpc_rows(small)
     return rows
 
 
-def mpc_step_times(steps: int, gravity: str = "mars") -> list[float]:
-    """Wall times (s) of warm RTI MPC steps (1 QP each) on ReachBoomTorque-v0 from a seeded reset."""
+def mpc_step_times(steps: int, gravity: str = "mars", freeze_gc: bool = True) -> list[float]:
+    """Wall times (s) of warm RTI MPC steps (1 QP each) on ReachBoomTorque-v0 from a seeded reset.
+
+    Cold steps (the full SCP solve after a reset) are not counted. With ``freeze_gc`` the objects that
+    exist after setup (env, policy, the first cold plan) are moved to Python's permanent GC generation
+    before the loop, as a real-time control loop would: otherwise a generation-1 collection that scans
+    them lands inside a step every ~50 steps (measured: up to 9 ms on a loaded machine).
+    """
+    import gc
+
     import gymnasium as gym
 
     import reachboom_gym.envs  # noqa: F401  (registers the envs)
@@ -258,25 +275,37 @@ def mpc_step_times(steps: int, gravity: str = "mars") -> list[float]:
     pol = MPCPolicy.from_env(env, constraints=cons)
     obs, _ = env.reset(seed=0)
     out: list[float] = []
-    for _ in range(steps):
-        t0 = time.perf_counter()
-        act, _ = pol.predict(obs)
-        dt = time.perf_counter() - t0
-        if not pol.last_info.get("cold", True):
-            out.append(dt)
-        obs, _, term, trunc, _ = env.step(act)
-        if term or trunc:
-            obs, _ = env.reset()
-    env.close()
+    frozen = False
+    try:
+        for _ in range(steps):
+            t0 = time.perf_counter()
+            act, _ = pol.predict(obs)
+            dt = time.perf_counter() - t0
+            if not pol.last_info.get("cold", True):
+                out.append(dt)
+            elif freeze_gc and not frozen:
+                gc.collect()
+                gc.freeze()
+                frozen = True
+            obs, _, term, trunc, _ = env.step(act)
+            if term or trunc:
+                obs, _ = env.reset()
+    finally:
+        if frozen:
+            gc.unfreeze()
+        env.close()
     return out
 
 
 def _mpc_rows(small: bool) -> list[Row]:
+    load0 = _load_avg()
     steps = mpc_step_times(40 if small else 200)
     med, p99 = median(steps), percentile(steps, 99)
+    facts = {"steps": len(steps), "load_avg_1min": load0, "gc": "frozen after setup"}
+    name = "MPC step lagrangian mars, warm"
     return [
-        row("torque", "MPC step lagrangian mars, warm (median)", 1e3 * med, "ms", "<= 6 ms", med <= 6e-3),
-        row("torque", "MPC step lagrangian mars, warm (p99)", 1e3 * p99, "ms", "<= 12 ms", p99 <= 12e-3),
+        row("torque", f"{name} (median)", 1e3 * med, "ms", "<= 6 ms", med <= 6e-3, **facts),
+        row("torque", f"{name} (p99)", 1e3 * p99, "ms", "<= 12 ms", p99 <= 12e-3, **facts),
     ]
 
 

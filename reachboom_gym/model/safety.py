@@ -184,8 +184,9 @@ def root_moment_jacobians(
     m = crossed[..., 0]
     f_vec = cols[..., 0]
     dm_dx = crossed[..., 1:7].copy()
-    dm_dx[..., 0] += _cross(ku, f_vec)  # du/dtheta1 x F
-    dm_dx[..., 1] += _cross(t, f_vec)  # du/dtheta2 x F
+    kt_cols = np.empty(batch + (3, 2))
+    kt_cols[..., 0], kt_cols[..., 1] = ku, t
+    dm_dx[..., :2] -= _skew(f_vec) @ kt_cols  # + du/dtheta_i x F = - F x du/dtheta_i
     dm_dqdd = crossed[..., 7:9]  # d3_ddot does not bend the boom
     dm_dx += dm_dqdd @ dqdd_dx[..., :2, :]
     dm_du = dm_dqdd @ dqdd_du[..., :2, :]
@@ -213,17 +214,6 @@ def _skew(v: FloatArray) -> FloatArray:
     out[..., 0, 1], out[..., 0, 2] = -v2, v1
     out[..., 1, 0], out[..., 1, 2] = v2, -v0
     out[..., 2, 0], out[..., 2, 1] = -v1, v0
-    return out
-
-
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """a x b for (..., 3) arrays (np.cross without its axis bookkeeping)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out[..., 0] = a1 * b2 - a2 * b1
-    out[..., 1] = a2 * b0 - a0 * b2
-    out[..., 2] = a0 * b1 - a1 * b0
     return out
 
 
