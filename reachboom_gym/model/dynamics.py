@@ -41,7 +41,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from reachboom_gym.model.kinematics import direction_derivatives
+from reachboom_gym.model.kinematics import DIRECTION_BASIS, direction_derivatives, trig_basis
 from reachboom_gym.model.params import BoomParams
 from reachboom_gym.model.scalar import torque_constants
 
@@ -199,7 +199,7 @@ def _torque_qdd(x: FloatArray, u: FloatArray, params: BoomParams, model: str) ->
     m1 = ir * h + k.a0
     m2 = ir + k.a1
     m3 = mee + lam * d3 + k.a2
-    if not (np.all(m1 > 0.0) and np.all(m2 > 0.0) and np.all(m3 > 0.0)):
+    if np.any(m1 <= 0.0) or np.any(m2 <= 0.0) or np.any(m3 <= 0.0):  # NaN states propagate as NaN
         _checked_mass(np.zeros(1))
     c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
     cp, cm = c1 + 1.0, c1 - 1.0
@@ -230,7 +230,7 @@ def _torque_qdd(x: FloatArray, u: FloatArray, params: BoomParams, model: str) ->
 
 
 def _checked_mass(m: FloatArray) -> FloatArray:
-    if not np.all(m > 0.0):
+    if np.any(m <= 0.0):  # a NaN state is not a singular mass matrix: its NaN propagates
         raise ValueError(
             "the mass matrix is singular at this state (zero armature at theta2 = pi/4, where the boom "
             "lies along z1 and theta1 moves no mass); use a nonzero BoomParams.armature"
@@ -266,27 +266,8 @@ def dynamics_jacobians(
 
 @lru_cache(maxsize=16)
 def _gravity_coefficients(gx: float, gy: float, gz: float) -> FloatArray:
-    """C (6, 5): [g.u, g.du/dt1, g.du/dt2, g.d2u/dt1^2, g.d2u/dt1dt2] = [c2, s2, c1c2, c1s2, s1c2, s1s2] C.
-
-    Rows of each direction vector in that basis follow from the closed form of u (see kinematics),
-    du/dtheta1 = z1 x u, d2u/dtheta1^2 = z1 (z1 . u) - u and d2u/dtheta1 dtheta2 = z1 x du/dtheta2.
-    """
-    r = 1.0 / np.sqrt(2.0)
-    vectors = np.array(
-        [
-            # u
-            [[0.5, 0.5, -0.5, 0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, -r, r], [0.5, 0.5, 0.5, -0.5, 0.0, 0.0]],
-            # du/dtheta1
-            [[0.0, 0.0, 0.0, 0.0, 0.5, -0.5], [0.0, 0.0, -r, r, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, -0.5, 0.5]],
-            # du/dtheta2
-            [[0.5, -0.5, 0.5, 0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, r, r], [0.5, -0.5, -0.5, -0.5, 0.0, 0.0]],
-            # d2u/dtheta1^2
-            [[0.0, 0.0, 0.5, -0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, r, -r], [0.0, 0.0, -0.5, 0.5, 0.0, 0.0]],
-            # d2u/dtheta1 dtheta2
-            [[0.0, 0.0, 0.0, 0.0, -0.5, -0.5], [0.0, 0.0, r, r, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.5, 0.5]],
-        ]
-    )  # (5 vectors, 3 axes, 6 basis functions)
-    out = np.einsum("vab,a->bv", vectors, np.array([gx, gy, gz]))
+    """C (6, 5): [g.u, g.du/dt1, g.du/dt2, g.d2u/dt1^2, g.d2u/dt1dt2] = trig_basis(t1, t2) @ C."""
+    out = np.einsum("vab,a->bv", DIRECTION_BASIS, np.array([gx, gy, gz]))
     out.setflags(write=False)
     return out
 
@@ -311,20 +292,15 @@ def _torque_qdd_jac(
     m1 = ir * h + kc.a0
     m2 = ir + kc.a1
     m3 = mee + lam * d3 + kc.a2
-    if not (np.all(m1 > 0.0) and np.all(m2 > 0.0) and np.all(m3 > 0.0)):
+    if np.any(m1 <= 0.0) or np.any(m2 <= 0.0) or np.any(m3 <= 0.0):  # NaN states propagate as NaN
         _checked_mass(np.zeros(1))
     i1, i2, i3 = 1.0 / m1, 1.0 / m2, 1.0 / m3
 
     # g . u and its derivatives (du/dtheta1, du/dtheta2, d2u/dtheta1^2, d2u/dtheta1 dtheta2) are linear
-    # in the six products [c2, s2, c1 c2, c1 s2, s1 c2, s1 s2] (closed forms of u in kinematics)
-    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
-    basis = np.empty(x.shape[:-1] + (6,))
-    basis[..., 0], basis[..., 1] = c2, s2
-    np.multiply(c1, c2, out=basis[..., 2])
-    np.multiply(c1, s2, out=basis[..., 3])
-    np.multiply(s1, c2, out=basis[..., 4])
-    np.multiply(s1, s2, out=basis[..., 5])
-    gdots = basis @ _gravity_coefficients(kc.gx, kc.gy, kc.gz)
+    # in the six trig products of kinematics.trig_basis
+    basis = trig_basis(t1, t2)
+    # row by row (a stacked product), so a row's result does not depend on the batch it is in
+    gdots = (basis[..., None, :] @ _gravity_coefficients(kc.gx, kc.gy, kc.gz))[..., 0, :]
     gu, g1, g2, g11, g12 = (gdots[..., i] for i in range(5))
     k = mee * d3 + 0.5 * lam * d3 * d3
     dk = mee + lam * d3

@@ -146,6 +146,34 @@ def direction_derivatives(t1: FloatArray, t2: FloatArray) -> tuple[FloatArray, F
     return u, du1, du2
 
 
+_R = 1.0 / SQRT2
+#: The boom direction u and its derivatives u, du/dtheta1, du/dtheta2, d2u/dtheta1^2, d2u/dtheta1 dtheta2
+#: (5, 3 axes, 6) in the basis [c2, s2, c1 c2, c1 s2, s1 c2, s1 s2] of :func:`trig_basis` (from the closed
+#: form of u, du/dtheta1 = z1 x u, d2u/dtheta1^2 = z1 (z1 . u) - u, d2u/dtheta1 dtheta2 = z1 x du/dtheta2).
+DIRECTION_BASIS = np.array(
+    [
+        [[0.5, 0.5, -0.5, 0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, -_R, _R], [0.5, 0.5, 0.5, -0.5, 0.0, 0.0]],
+        [[0.0, 0.0, 0.0, 0.0, 0.5, -0.5], [0.0, 0.0, -_R, _R, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, -0.5, 0.5]],
+        [[0.5, -0.5, 0.5, 0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, _R, _R], [0.5, -0.5, -0.5, -0.5, 0.0, 0.0]],
+        [[0.0, 0.0, 0.5, -0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, _R, -_R], [0.0, 0.0, -0.5, 0.5, 0.0, 0.0]],
+        [[0.0, 0.0, 0.0, 0.0, -0.5, -0.5], [0.0, 0.0, _R, _R, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.5, 0.5]],
+    ]
+)
+DIRECTION_BASIS.setflags(write=False)
+
+
+def trig_basis(t1: FloatArray, t2: FloatArray) -> FloatArray:
+    """[c2, s2, c1 c2, c1 s2, s1 c2, s1 s2] (..., 6) of gimbal angles (...) rad (see DIRECTION_BASIS)."""
+    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+    out = np.empty(np.shape(c1) + (6,))
+    out[..., 0], out[..., 1] = c2, s2
+    np.multiply(c1, c2, out=out[..., 2])
+    np.multiply(c1, s2, out=out[..., 3])
+    np.multiply(s1, c2, out=out[..., 4])
+    np.multiply(s1, s2, out=out[..., 5])
+    return out
+
+
 def angular_jacobian(q: ArrayLike) -> FloatArray:
     """Angular-velocity Jacobian (..., 3, 3) of the boom: omega = J_w @ qdot, rad/s per joint rate.
 

@@ -49,11 +49,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from reachboom_gym.model.dynamics import _torque_qdd_jac, check_model, dynamics_jacobians
-from reachboom_gym.model.kinematics import Z1, direction_derivatives
+from reachboom_gym.model.kinematics import DIRECTION_BASIS, Z1, direction_derivatives, trig_basis
 from reachboom_gym.model.params import BoomParams
 
 FloatArray = NDArray[np.float64]
 
+_U_T_BASIS = np.concatenate((DIRECTION_BASIS[0].T, DIRECTION_BASIS[2].T), axis=1)  # (6, 6)
 _K = np.array([[0.0, -Z1[2], Z1[1]], [Z1[2], 0.0, -Z1[0]], [-Z1[1], Z1[0], 0.0]])
 
 
@@ -150,13 +151,13 @@ def root_moment_jacobians(
     qdd, dqdd_dx, dqdd_du = _qdd_and_jacobians(x, u, params, check_model(model))
     batch = x.shape[:-1]
 
-    uu, _, t = direction_derivatives(x[..., 0], x[..., 1])
+    ut = (trig_basis(x[..., 0], x[..., 1])[..., None, :] @ _U_T_BASIS)[..., 0, :]  # [u, du/dtheta2], by row
+    uu, t = ut[..., :3], ut[..., 3:]
     w1, w2, w3 = (x[..., i : i + 1] for i in (3, 4, 5))
     a1, a2 = qdd[..., 0:1], qdd[..., 1:2]
-    kt_ = _K.T
-    ku, kt = uu @ kt_, t @ kt_
-    kku, kkt = ku @ kt_, kt @ kt_
-    kkku = kku @ kt_
+    ku, kt = _kv_rows(uu), _kv_rows(t)
+    kku, kkt = _kv_rows(ku), _kv_rows(kt)
+    kkku = _kv_rows(kku)
     udot = w1 * ku + w2 * t
     w11, w12, w22 = w1 * w1, 2.0 * w1 * w2, w2 * w2
     uddot = a1 * ku + a2 * t + w11 * kku + w12 * kt - w22 * uu
@@ -205,6 +206,11 @@ def _qdd_and_jacobians(
     idx = np.arange(3)
     dqdd_du[..., idx, idx] = inv_m
     return qdd, dqdd_dx, dqdd_du
+
+
+def _kv_rows(v: FloatArray) -> FloatArray:
+    """K v = z1 x v for v (..., 3), as a stacked product: each row's result is independent of the batch."""
+    return (v[..., None, :] @ _K.T)[..., 0, :]
 
 
 def _skew(v: FloatArray) -> FloatArray:

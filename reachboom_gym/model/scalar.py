@@ -10,7 +10,7 @@ them to 1e-12, relative to the scale of the result).
 
 Anything unusual -- a non-finite number, a math domain error, a mass matrix that is not positive --
 makes these functions return ``None``, and the caller falls back to the batched path, so the
-behaviour there (NaN propagation, the ``ValueError`` of a singular mass matrix) is unchanged.
+behaviour there (NaN propagation, the ``ValueError`` of a mass matrix that is <= 0) is unchanged.
 """
 
 from __future__ import annotations

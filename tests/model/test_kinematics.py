@@ -120,3 +120,25 @@ def test_ik_rejects_bad_points(p: list[float], match: str) -> None:
 def test_fk_rejects_bad_shape() -> None:
     with pytest.raises(ValueError, match="shape"):
         forward_kinematics([1.0, 2.0])
+
+
+@given(q=q_branch)
+def test_direction_basis_gives_u_and_its_derivatives(q: np.ndarray) -> None:
+    """trig_basis @ DIRECTION_BASIS = u, du/dt1, du/dt2 (direction_derivatives) and the 2nd derivatives."""
+    from reachboom_gym.model.kinematics import DIRECTION_BASIS, direction_derivatives, trig_basis
+
+    t1, t2 = q[0], q[1]
+    vecs = np.einsum("b,vab->va", trig_basis(np.array(t1), np.array(t2)), DIRECTION_BASIS)
+    u, du1, du2 = direction_derivatives(np.array(t1), np.array(t2))
+    np.testing.assert_allclose(vecs[:3], np.stack((u, du1, du2)), atol=1e-15)
+    eps = 1e-6
+    d11 = (
+        direction_derivatives(np.array(t1 + eps), np.array(t2))[1]
+        - direction_derivatives(np.array(t1 - eps), np.array(t2))[1]
+    ) / (2 * eps)
+    d12 = (
+        direction_derivatives(np.array(t1), np.array(t2 + eps))[1]
+        - direction_derivatives(np.array(t1), np.array(t2 - eps))[1]
+    ) / (2 * eps)
+    np.testing.assert_allclose(vecs[3], d11, atol=1e-8)
+    np.testing.assert_allclose(vecs[4], d12, atol=1e-8)

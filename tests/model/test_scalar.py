@@ -103,11 +103,13 @@ def test_single_state_rollout_equals_batched_rollout(model: str, gravity: str) -
 
 def test_fast_path_hands_over_nan_and_singular_cases_to_the_batched_path() -> None:
     p = BoomParams.with_gravity("mars")
-    # a NaN rate makes the next stage's mass matrix NaN: the batched path's error, from both
+    # a NaN rate makes the next stage's state NaN: NaN out of both paths (not a "singular" error)
     x = np.array([0.1, 0.2, 1.0, np.nan, 0.0, 0.0])
-    for xx, uu in ((x, np.zeros(3)), (x[None], np.zeros((1, 3)))):
-        with np.errstate(invalid="ignore"), pytest.raises(ValueError, match="singular"):
-            discrete_step(xx, uu, 0.1, p, "lagrangian")
+    with np.errstate(invalid="ignore"):
+        out = discrete_step(x, np.zeros(3), 0.1, p, "lagrangian")
+        ref = discrete_step(x[None], np.zeros((1, 3)), 0.1, p, "lagrangian")[0]
+    np.testing.assert_array_equal(out, ref)
+    assert np.all(np.isnan(out))
     # a NaN input propagates as in the batched path
     x_ok, u_nan = np.array([0.1, 0.2, 1.0, 0.0, 0.0, 0.0]), np.array([np.nan, 0.0, 0.0])
     with np.errstate(invalid="ignore"):
