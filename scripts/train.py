@@ -1,7 +1,7 @@
 """Train an RL baseline (PPO, SAC, or SAC + HER) on ReachBoom through RL Zoo.
 
 A thin front over :func:`policies.training.train` (which drives ``rl_zoo3``'s ExperimentManager):
-hyperparameters come from ``hyperparams/<algo>.yml``; the run folder gets the model, checkpoints,
+hyperparameters come from ``policies/hyperparams/<algo>.yml``; the run folder gets the model, checkpoints,
 TensorBoard logs, ``curve.csv`` (success on a fixed seeded goal suite vs env steps) and
 ``train_summary.json`` (wall time, env steps).
 
@@ -52,7 +52,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--eval-episodes", type=int, default=50, help="goals in the validation suite")
     p.add_argument("--eval-seed", type=int, default=EVAL_SUITE_SEED)
     p.add_argument("--save-freq", type=int, default=50_000, help="env steps between checkpoints (-1: none)")
-    p.add_argument("--conf-file", default=None, help="hyperparameter YAML (default hyperparams/<algo>.yml)")
+    p.add_argument("--conf-file", default=None, help="hyperparameter YAML (default policies/hyperparams/<algo>.yml)")
     p.add_argument("--hyperparams", nargs="*", help="overrides, key=value (Python literals)")
     p.add_argument("--env-kwargs", nargs="*", help="env keyword arguments, key=value")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")

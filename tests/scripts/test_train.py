@@ -85,7 +85,7 @@ def test_fixed_eval_suite_scores_the_same_goals(tmp_path: Path) -> None:
     assert len({(r["mean_reward"], r["mean_ep_length"]) for r in rows}) == 1
 
 
-CONFS = [None] if os.environ.get("REACHBOOM_BUDGET", "full") == "small" else [None, "hyperparams/sac.yml"]
+CONFS = [None] if os.environ.get("REACHBOOM_BUDGET", "full") == "small" else [None, "policies/hyperparams/sac.yml"]
 
 
 @pytest.mark.slow
@@ -109,3 +109,15 @@ def test_bad_algo_raises() -> None:
         TrainConfig(algo="dqn")
     with pytest.raises(ValueError, match="max_minutes"):
         TrainConfig(max_minutes=0)
+
+
+def test_hyperparams_ship_with_the_package() -> None:
+    """The default YAML lives inside ``policies`` (package data), so an installed wheel can train."""
+    from importlib.resources import files
+
+    from policies.training import HYPERPARAMS_DIR
+
+    for algo in ("ppo", "sac"):
+        res = files("policies") / "hyperparams" / f"{algo}.yml"
+        assert res.is_file(), res
+        assert (HYPERPARAMS_DIR / f"{algo}.yml").is_file()
