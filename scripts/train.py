@@ -52,7 +52,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--eval-episodes", type=int, default=50, help="goals in the validation suite")
     p.add_argument("--eval-seed", type=int, default=EVAL_SUITE_SEED)
     p.add_argument("--save-freq", type=int, default=50_000, help="env steps between checkpoints (-1: none)")
-    p.add_argument("--conf-file", default=None, help="hyperparameter YAML (default policies/hyperparams/<algo>.yml)")
+    p.add_argument(
+        "--conf-file",
+        default=None,
+        help="hyperparameter YAML (default: the shipped policies/hyperparams/<algo>.yml)",
+    )
     p.add_argument("--hyperparams", nargs="*", help="overrides, key=value (Python literals)")
     p.add_argument("--env-kwargs", nargs="*", help="env keyword arguments, key=value")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")

@@ -85,7 +85,11 @@ def test_fixed_eval_suite_scores_the_same_goals(tmp_path: Path) -> None:
     assert len({(r["mean_reward"], r["mean_ep_length"]) for r in rows}) == 1
 
 
-CONFS = [None] if os.environ.get("REACHBOOM_BUDGET", "full") == "small" else [None, "policies/hyperparams/sac.yml"]
+CONFS = (
+    [None]
+    if os.environ.get("REACHBOOM_BUDGET", "full") == "small"
+    else [None, "policies/hyperparams/sac.yml"]
+)
 
 
 @pytest.mark.slow
