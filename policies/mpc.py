@@ -25,7 +25,7 @@ environment) says what happened at the latest step.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -48,6 +48,18 @@ TORQUE_MPC_Q: tuple[float, ...] = (1.0, 1.0, 1.0, 0.01, 0.01, 0.01)
 TORQUE_MPC_SUBSTEP_S = 0.05
 #: Virtual-control penalty of the torque-model MPC's RTI steps (see ``act``).
 TORQUE_RTI_WEIGHT = 1e3
+#: Virtual-control penalties of a torque-model cold plan, tried in order until one plan is dynamically
+#: consistent (see :meth:`MPCPolicy.cold_plan`): first 1e3 from the planner's guess; then a continuation
+#: 10 -> 1e3 -> 1e4, each warm-started from the last. Why: the L1 penalty is exact only above the
+#: dynamics' multipliers, which the MPC's position weights make large: at 10 the plan from the retracted
+#: start "teleports" the boom 1.01 m in its first step (virtual control 1.01, ReachBoomTorque-v0 mars,
+#: seed 2) and the closed loop then runs at 10x the speed limit; 1e3 from the inverse-dynamics guess
+#: collapses the trust region on earth seeds 0 and 1, where 10 -> 1e3 ends consistent (|v|_1 < 1e-13).
+TORQUE_COLD_WEIGHTS: tuple[float, ...] = (1e3, 10.0, 1e3, 1e4)
+#: Relative back-off of the joint-speed limits in the torque-model MPC's planner: the plan runs a coarser
+#: RK4 (``TORQUE_MPC_SUBSTEP_S``) than the env's plant, which then overshoots a planned speed at the limit
+#: by up to 8e-4 relative (measured, earth/mars seeds 0-9); 1 % keeps the plant within the true limit.
+TORQUE_MPC_SPEED_MARGIN = 0.01
 
 
 @dataclass
@@ -78,7 +90,14 @@ class MPCPolicy(BasePolicy):
             receding for accel, fixed for torque models, where a receding plan with the paper's weights
             keeps postponing the costly extension against gravity and never arrives (measured: 0.98 m
             short after 20 s on the Mars reach task; fixed arrival: reached at 10 s).
-        min_arrival_steps: the floor of the fixed arrival countdown, steps (at most N).
+        min_arrival_steps: the floor of the fixed arrival countdown, steps (at most N). 1 (the
+            default): once the countdown ends, every stage from the next one on carries the terminal
+            weight. A floor of 10 made the plan postpone the last few cm forever, always "arriving in
+            10 steps" because holding still costs less input effort (earth seed 4: 4.7 cm short after
+            20 s; with 1: 0.3 mm).
+        cold_weights: virtual-control penalties of a cold plan, tried in order (see
+            :meth:`cold_plan`); None: the planner's own weight only (accel) or
+            :data:`TORQUE_COLD_WEIGHTS` (torque models).
         disturbance_gain: gain in [0, 1] of the offset-free input-disturbance estimate (0: off; see the
             module docstring).
     """
@@ -90,8 +109,9 @@ class MPCPolicy(BasePolicy):
         cold_iterations: int | None = None,
         brake_gain: float = 1.0,
         arrival: str | None = None,
-        min_arrival_steps: int = 10,
+        min_arrival_steps: int = 1,
         disturbance_gain: float = 0.0,
+        cold_weights: tuple[float, ...] | None = None,
     ) -> None:
         super().__init__(planner.config.u_max, clip=True)
         if not (np.isfinite(disturbance_gain) and 0.0 <= disturbance_gain <= 1.0):
@@ -110,6 +130,13 @@ class MPCPolicy(BasePolicy):
         if int(min_arrival_steps) != min_arrival_steps or min_arrival_steps < 1:
             raise ValueError(f"min_arrival_steps must be an integer >= 1, got {min_arrival_steps!r}")
         self.arrival = arrival
+        if cold_weights is None:
+            cold_weights = TORQUE_COLD_WEIGHTS if planner.config.torque else ()
+        cw = tuple(float(w) for w in cold_weights)
+        if not all(np.isfinite(w) and w > 0 for w in cw):
+            raise ValueError(f"cold_weights must be finite penalties > 0, got {cold_weights!r}")
+        self.cold_weights = cw
+        self._weighted: dict[float, SCPPlanner] = {}
         self.min_arrival_steps = min(int(min_arrival_steps), planner.config.N)
         self.planner = planner
         self.iterations_per_step = int(iterations_per_step)
@@ -128,8 +155,9 @@ class MPCPolicy(BasePolicy):
         cold_iterations: int | None = None,
         brake_gain: float = 1.0,
         arrival: str | None = None,
-        min_arrival_steps: int = 10,
+        min_arrival_steps: int = 1,
         disturbance_gain: float = 0.0,
+        cold_weights: tuple[float, ...] | None = None,
         **overrides: Any,
     ) -> MPCPolicy:
         """MPC with a planner from the env's config; horizon N = round(horizon_s / dt) unless ``N`` given.
@@ -138,8 +166,9 @@ class MPCPolicy(BasePolicy):
             env: a ReachBoom env (reads ``env.unwrapped.config`` only).
             horizon_s: horizon in seconds (default the paper's 10 s).
             iterations_per_step, cold_iterations, brake_gain, arrival, min_arrival_steps,
-                disturbance_gain: as in the constructor.
-            **overrides: :class:`ScpConfig` fields.
+                disturbance_gain, cold_weights: as in the constructor.
+            **overrides: :class:`ScpConfig` fields. For torque models the planner's joint-speed
+                limits are backed off by :data:`TORQUE_MPC_SPEED_MARGIN` unless ``params`` is given.
         """
         cfg = env_config(env)
         if not (np.isfinite(horizon_s) and horizon_s > 0):
@@ -151,10 +180,12 @@ class MPCPolicy(BasePolicy):
             # start at a joint stop (d3 = d_min) otherwise collapses the trust region (measured, mars)
             overrides.setdefault("feedback_rollout", False)
             overrides.setdefault("substeps", max(1, int(np.ceil(cfg.dt / TORQUE_MPC_SUBSTEP_S - 1e-9))))
+            qd_max = (1.0 - TORQUE_MPC_SPEED_MARGIN) * np.asarray(cfg.params.qd_max)
+            overrides.setdefault("params", cfg.params.replace(qd_max=tuple(qd_max)))
         planner = SCPPlanner(ScpConfig.from_env_config(cfg, **overrides))
         return cls(
             planner, iterations_per_step, cold_iterations, brake_gain, arrival, min_arrival_steps,
-            disturbance_gain,
+            disturbance_gain, cold_weights,
         )  # fmt: skip
 
     @property
@@ -181,7 +212,7 @@ class MPCPolicy(BasePolicy):
             w_hat = self._update_disturbance(x, mem, w_hat)
         if cold:
             arrival = n if self.arrival == "fixed" else None
-            res = self.planner.plan(x, x_goal, max_iterations=self.cold_iterations, arrival_step=arrival)
+            res = self.cold_plan(x, x_goal, arrival)
         else:
             assert mem is not None
             xs = np.vstack((mem.states[1:], mem.states[-1:]))
@@ -235,6 +266,44 @@ class MPCPolicy(BasePolicy):
             self._mem.pop(index, None)
         self.last_info = info
         return np.asarray(u, dtype=float)
+
+    def _consistent(self, res: ScpResult) -> bool:
+        """A usable cold plan: finished or out of iterations, with (near) zero virtual control."""
+        c = self.planner.config
+        if res.status not in ("converged", "max_iterations"):
+            return False
+        return not c.virtual_control or res.virtual_control_norm <= c.virtual_control_tol * c.N
+
+    def _with_weight(self, weight: float) -> SCPPlanner:
+        if weight == self.planner.config.virtual_control_weight:
+            return self.planner
+        if weight not in self._weighted:
+            self._weighted[weight] = SCPPlanner(replace(self.planner.config, virtual_control_weight=weight))
+        return self._weighted[weight]
+
+    def cold_plan(self, x: FloatArray, x_goal: FloatArray, arrival: int | None) -> ScpResult:
+        """A full SCP plan from x (6,) to x_goal (6,), trying the ``cold_weights`` in order.
+
+        The first weight plans from the planner's initial guess; each later one continues from the
+        previous attempt's plan (the second restarts from the guess), until a plan is dynamically
+        consistent (status ``converged`` or ``max_iterations`` with virtual control below
+        ``virtual_control_tol * N``). If none is, the last attempt is returned with status ``failed``
+        and a message saying so (the policy then brakes and re-plans cold on the next step).
+        """
+        weights = self.cold_weights or (self.planner.config.virtual_control_weight,)
+        res: ScpResult | None = None
+        tried: list[str] = []
+        for i, w in enumerate(weights):
+            initial = None if i < 2 or res is None else (res.states, res.inputs)
+            res = self._with_weight(w).plan(
+                x, x_goal, initial=initial, max_iterations=self.cold_iterations, arrival_step=arrival
+            )
+            tried.append(f"{w:g}: {res.status}, |v|_1 = {res.virtual_control_norm:.2g}")
+            if self._consistent(res):
+                return replace(res, message=f"{res.message} (virtual-control weight {w:g})")
+        assert res is not None
+        note = "no dynamically consistent cold plan; " + "; ".join(tried)
+        return replace(res, status="failed", message=note)
 
     def _input_velocity_matrix(self, x: FloatArray, u: FloatArray) -> FloatArray:
         """B_v (3, 3): velocity rows of the discrete input matrix at (x, u)."""
