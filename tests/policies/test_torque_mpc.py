@@ -11,30 +11,7 @@ import pytest
 import reachboom_gym.envs  # noqa: F401  (registers the envs)
 from policies.constraints import BendingMomentConstraint
 from policies.mpc import MPCPolicy
-from reachboom_gym.model.safety import bending_moment
-
-
-def _episode(gravity: str, seed: int) -> dict[str, float | bool]:
-    env = gym.make("ReachBoomTorque-v0", gravity=gravity)
-    cfg = env.unwrapped.config  # type: ignore[attr-defined]
-    pol = MPCPolicy.from_env(env, constraints=(BendingMomentConstraint(cfg.params, cfg.dynamics),))
-    obs, info = env.reset(seed=seed)
-    worst = {"action": -np.inf, "speed": -np.inf, "bending": -np.inf}
-    success = False
-    for _ in range(200):
-        act, _ = pol.predict(obs)
-        x = np.asarray(obs[:6], dtype=float)
-        m = float(bending_moment(x[None], np.asarray(act, dtype=float)[None], cfg.params)[0])
-        worst["bending"] = max(worst["bending"], m - cfg.params.bending_moment_max)
-        obs, _, term, trunc, info = env.step(act)
-        cons = info["constraints"]
-        worst["action"] = max(worst["action"], max(v for k, v in cons.items() if k.startswith("action")))
-        worst["speed"] = max(worst["speed"], max(v for k, v in cons.items() if k.startswith("speed")))
-        if term or trunc:
-            success = bool(info["is_success"])
-            break
-    env.close()
-    return {"success": success, **worst}
+from reachboom_gym.benchmarks.torque_mpc import episode, run
 
 
 @pytest.mark.slow
@@ -44,7 +21,7 @@ def test_mpc_reaches_goals_within_limits(gravity: str) -> None:
     # cold-weight continuation and the arrival floor of 1; the full budget runs ten seeds per preset
     seeds = [0, 2] if os.environ.get("REACHBOOM_BUDGET", "full") == "small" else list(range(10))
     for seed in seeds:
-        r = _episode(gravity, seed)
+        r = episode(gravity, seed)
         assert r["success"], (gravity, seed, r)
         assert r["action"] <= 1e-9  # |u| / u_max - 1 (applied)
         assert r["speed"] <= 1e-5  # |qd| / qd_max - 1 (the plant's, relative)
@@ -79,3 +56,12 @@ def test_cold_weights_validated() -> None:
     with pytest.raises(ValueError, match="cold_weights"):
         MPCPolicy.from_env(env, cold_weights=(10.0, -1.0))
     env.close()
+
+
+def test_suite_rows_report_every_preset() -> None:
+    rows = run("small")
+    names = [r["name"] for r in rows]
+    assert len(rows) == 8 and all("torque MPC" in n for n in names)
+    for r in rows[::2]:
+        assert 0.0 <= r["value"] <= 100.0 and r["unit"] == "%"
+        assert np.isfinite(r["worst_speed"]) and np.isfinite(r["worst_bending_Nm"])

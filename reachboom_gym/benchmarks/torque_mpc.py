@@ -1,0 +1,111 @@
+"""Closed-loop torque SCP-MPC on ``ReachBoomTorque-v0`` (issue 6): success and safety per gravity preset.
+
+Each episode: ``gym.make("ReachBoomTorque-v0", gravity=g)``, ``reset(seed=s)`` (the retracted start and
+a seeded holdable goal), :class:`policies.mpc.MPCPolicy` with the bending-moment constraint, up to the
+env's 200 steps (20 s). Reported per preset: the share of episodes that end at the goal with no limit
+exceeded (applied torque, plant joint speed, root bending moment of the applied input), the worst
+excess of each limit over all episodes (<= 0 is safe; torque and speed relative to the limit, bending in
+N*m), and the median cold-plan time. Seeds 0..19 at the full budget, seed 0 in CI.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from reachboom_gym.benchmarks import Row, median, row
+
+#: Gravity presets of the closed-loop suite.
+PRESETS: tuple[str, ...] = ("earth", "mars", "moon", "zero")
+#: Relative tolerance on the plant's joint speed (float32 observations and the RK4 plant).
+SPEED_TOL = 1e-5
+
+
+def episode(gravity: str, seed: int, max_steps: int = 200) -> dict[str, Any]:
+    """One torque-MPC episode; returns success, steps, final distance (m) and the worst limit excesses.
+
+    Keys: ``success`` (bool, the env's), ``steps``, ``distance`` (m), ``action`` (max |u|/u_max - 1 of
+    the applied input), ``speed`` (max |qd|/qd_max - 1 of the plant), ``bending`` (max root bending
+    moment minus the limit, N*m), ``cold_time`` (s, the first step's plan), ``fallbacks`` (steps on a
+    fallback).
+    """
+    import gymnasium as gym
+
+    import reachboom_gym.envs  # noqa: F401  (registers the envs)
+    from policies.constraints import BendingMomentConstraint
+    from policies.mpc import MPCPolicy
+    from reachboom_gym.model.safety import bending_moment
+
+    env = gym.make("ReachBoomTorque-v0", gravity=gravity)
+    cfg = env.unwrapped.config  # type: ignore[attr-defined]
+    pol = MPCPolicy.from_env(env, constraints=(BendingMomentConstraint(cfg.params, cfg.dynamics),))
+    obs, info = env.reset(seed=seed)
+    out: dict[str, Any] = {"action": -np.inf, "speed": -np.inf, "bending": -np.inf, "fallbacks": 0}
+    success, steps, cold_time = False, 0, float("nan")
+    for k in range(max_steps):
+        t0 = time.perf_counter()
+        act, _ = pol.predict(obs)
+        if k == 0:
+            cold_time = time.perf_counter() - t0
+        out["fallbacks"] += pol.last_info.get("fallback") is not None
+        x = np.asarray(obs[:6], dtype=float)
+        m = float(bending_moment(x[None], np.asarray(act, dtype=float)[None], cfg.params)[0])
+        out["bending"] = max(out["bending"], m - cfg.params.bending_moment_max)
+        obs, _, term, trunc, info = env.step(act)
+        cons = info["constraints"]
+        out["action"] = max(out["action"], max(v for n, v in cons.items() if n.startswith("action")))
+        out["speed"] = max(out["speed"], max(v for n, v in cons.items() if n.startswith("speed")))
+        steps = k + 1
+        if term or trunc:
+            success = bool(info["is_success"])
+            break
+    env.close()
+    return {
+        **out,
+        "success": success,
+        "steps": steps,
+        "distance": float(info["distance"]),
+        "cold_time": cold_time,
+    }
+
+
+def safe_success(ep: dict[str, Any]) -> bool:
+    """At the goal with every limit kept (torque, speed within :data:`SPEED_TOL`, bending)."""
+    return bool(ep["success"] and ep["action"] <= 1e-9 and ep["speed"] <= SPEED_TOL and ep["bending"] <= 1e-6)
+
+
+def run(budget: str) -> list[Row]:
+    """Rows: per preset, the safe-success rate, worst excesses and median cold-plan time."""
+    from tqdm import tqdm
+
+    seeds = range(1 if budget == "small" else 20)
+    rows: list[Row] = []
+    for g in PRESETS:
+        eps = [episode(g, s) for s in tqdm(seeds, desc=f"torque MPC {g}", leave=False)]
+        rate = 100.0 * sum(safe_success(e) for e in eps) / len(eps)
+        rows.append(
+            row(
+                "torque_mpc",
+                f"torque MPC reaches goal within limits, {g} ({len(eps)} seeds)",
+                rate,
+                "%",
+                "100 %",
+                rate == 100.0,
+                worst_torque=max(e["action"] for e in eps),
+                worst_speed=max(e["speed"] for e in eps),
+                worst_bending_Nm=max(e["bending"] for e in eps),
+                median_steps=median([float(e["steps"]) for e in eps]),
+                failures=[s for s, e in zip(seeds, eps, strict=True) if not safe_success(e)],
+            )
+        )
+        rows.append(
+            row(
+                "torque_mpc",
+                f"torque MPC cold plan from the retracted start, {g} (median)",
+                1e3 * median([e["cold_time"] for e in eps]),
+                "ms",
+            )
+        )
+    return rows
