@@ -65,3 +65,14 @@ def test_suite_rows_report_every_preset() -> None:
     for r in rows[::2]:
         assert 0.0 <= r["value"] <= 100.0 and r["unit"] == "%"
         assert np.isfinite(r["worst_speed"]) and np.isfinite(r["worst_bending_Nm"])
+
+
+def test_write_results_makes_table_json_and_figure(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from reachboom_gym.benchmarks.torque_mpc import write_results
+
+    eps = {"mars": [episode("mars", 0)]}
+    write_results(eps, tmp_path)
+    md = (tmp_path / "torque_mpc.md").read_text()
+    assert "| mars | 1 | 1 (100 %)" in md, md
+    assert (tmp_path / "torque_mpc.png").stat().st_size > 1000
+    assert '"mars"' in (tmp_path / "torque_mpc.json").read_text()
