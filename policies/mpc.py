@@ -45,12 +45,13 @@ DEFAULT_HORIZON_S = 10.0
 TORQUE_MPC_Q: tuple[float, ...] = (1.0, 1.0, 1.0, 0.01, 0.01, 0.01)
 #: Longest RK4 substep of the torque-model MPC's linearization, s: one RK4 step per 0.1 s control
 #: period (the env's plant uses 12; the closed loop absorbs the difference). Measured on
-#: ReachBoomTorque-v0 earth and mars, seeds 0-3: the same episodes (successes, steps, worst torque, speed
-#: and bending margins to 1e-5) as with 0.05 s, at half the linearization cost.
+#: ReachBoomTorque-v0 earth and mars, seeds 0-9 (with ``TORQUE_MPC_QP_EPS``): 20/20 at the goal in the
+#: same number of steps as with 0.05 s, worst torque / speed / bending margins equal to 1e-4, at half the
+#: linearization cost.
 TORQUE_MPC_SUBSTEP_S = 0.1
 #: PIQP tolerance of the torque-model MPC's QPs. One RTI step solves one QP of an unfinished SQP, whose
 #: linearization error is far above 1e-6; the planner's 1e-9 costs 2 more interior-point iterations
-#: (14 vs 12, ~0.5 ms) per step. Measured: the same episodes as with 1e-9 (earth, mars, seeds 0-3).
+#: (14 vs 12, ~0.5 ms) per step. Measured: the same episodes as with 1e-9 (earth, mars, seeds 0-9).
 TORQUE_MPC_QP_EPS = 1e-6
 #: Virtual-control penalty of the torque-model MPC's RTI steps (see ``act``).
 TORQUE_RTI_WEIGHT = 1e3
@@ -64,7 +65,8 @@ TORQUE_RTI_WEIGHT = 1e3
 TORQUE_COLD_WEIGHTS: tuple[float, ...] = (1e3, 10.0, 1e3, 1e4)
 #: Relative back-off of the joint-speed limits in the torque-model MPC's planner: the plan runs a coarser
 #: RK4 (``TORQUE_MPC_SUBSTEP_S``) than the env's plant, which then overshoots a planned speed at the limit
-#: by up to 8e-4 relative (measured, earth/mars seeds 0-9); 1 % keeps the plant within the true limit.
+#: by up to 8e-4 relative (measured, earth/mars seeds 0-9, at 0.05 s and at 0.1 s); 1 % keeps the plant
+#: within the true limit.
 TORQUE_MPC_SPEED_MARGIN = 0.01
 
 
