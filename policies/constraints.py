@@ -15,10 +15,13 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from reachboom_gym.model import BoomParams, check_model
+from reachboom_gym.model import TORQUE_MODELS, BoomParams, check_model
 from reachboom_gym.model.safety import bending_moment_jacobians
+from reachboom_gym.model.scalar import bending_row_scalar
 
 FloatArray = NDArray[np.float64]
+#: At most this many new rows are evaluated one by one in Python floats (see ``_moment_jacobians``).
+_SCALAR_ROWS = 4
 
 
 @runtime_checkable
@@ -81,9 +84,12 @@ class BendingMomentConstraint:
         """|M_root| (K,), d/dx (K, 6), d/du (K, 3), reusing rows equal to the previous call's.
 
         The evaluation is pointwise, so a row (x_k, u_k) equal to a row of the previous call has the
-        same value bit for bit. An MPC step evaluates the previous plan shifted by one step (row k of
-        the new trajectory is row k + 1 of the last, only the measured first state is new), and an SCP
-        iteration re-evaluates its accepted iterate: those rows are taken from the previous call.
+        same value. An MPC step evaluates the previous plan shifted by one step (row k of the new
+        trajectory is row k + 1 of the last, only the measured first state is new), and an SCP
+        iteration re-evaluates its accepted iterate: those rows are taken from the previous call. A few
+        new rows (the MPC's one) are evaluated in Python floats
+        (:func:`reachboom_gym.model.scalar.bending_row_scalar`, equal to the batched path to
+        round-off), where numpy's per-call overhead would cost as much as the whole trajectory.
         """
         rows = np.concatenate((xs, us), axis=1)
         memo = self._memo
@@ -105,7 +111,32 @@ class BendingMomentConstraint:
             else:
                 new = ~same
                 m, gx, gu = memo["m"][cand], memo["gx"][cand], memo["gu"][cand]
-                m[new], gx[new], gu[new] = bending_moment_jacobians(xs[new], us[new], self.params, self.model)
+                idx = np.flatnonzero(new)
+                if idx.size <= _SCALAR_ROWS and self.model in TORQUE_MODELS:
+                    idx = self._scalar_rows(xs, us, idx, m, gx, gu)  # the rows it could not do
+                if idx.size:
+                    m[idx], gx[idx], gu[idx] = bending_moment_jacobians(
+                        xs[idx], us[idx], self.params, self.model
+                    )
                 out = (m, gx, gu)
         memo.update(rows=rows, m=out[0], gx=out[1], gu=out[2])
         return out[0].copy(), out[1].copy(), out[2].copy()  # the memo stays private
+
+    def _scalar_rows(
+        self,
+        xs: FloatArray,
+        us: FloatArray,
+        idx: NDArray[np.intp],
+        m: FloatArray,
+        gx: FloatArray,
+        gu: FloatArray,
+    ) -> NDArray[np.intp]:
+        """Evaluate rows ``idx`` one by one in Python floats (into m, gx, gu); returns the rows left."""
+        left = []
+        for i in idx.tolist():
+            r = bending_row_scalar(xs[i].tolist(), us[i].tolist(), self.params, self.model)
+            if r is None:
+                left.append(i)
+            else:
+                m[i], gx[i], gu[i] = r
+        return np.asarray(left, dtype=np.intp)

@@ -179,3 +179,158 @@ def rk4_scalar(
     if not all(map(math.isfinite, out)):
         return None
     return out
+
+
+def _kv(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """z1 x v with z1 = [1, 0, 1] / sqrt(2)."""
+    return (-_R2 * v[1], _R2 * (v[0] - v[2]), _R2 * v[1])
+
+
+def _cross(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _comb(*terms: tuple[float, tuple[float, float, float]]) -> tuple[float, float, float]:
+    """sum_i c_i v_i of (c_i, v_i) pairs."""
+    x = y = z = 0.0
+    for c, v in terms:
+        x += c * v[0]
+        y += c * v[1]
+        z += c * v[2]
+    return (x, y, z)
+
+
+def bending_row_scalar(
+    x: list[float], u: list[float], params: BoomParams, model: str
+) -> tuple[float, list[float], list[float]] | None:
+    """|M_root|, d|M_root|/dx (6) and d|M_root|/du (3) of one (x, u) of a torque model, in floats.
+
+    The equations of :func:`reachboom_gym.model.safety.bending_moment_jacobians` (which the tests hold
+    this to, to round-off) for a single row, where numpy's per-call overhead dominates.
+
+    Args:
+        x: state, 6 floats [rad, rad, m, rad/s, rad/s, m/s].
+        u: input, 3 floats (N*m, N*m, N).
+        params: boom parameters; model: ``paper`` or ``lagrangian``.
+
+    Returns:
+        (|M| N*m, gradient wrt x, gradient wrt u), or ``None`` where the batched path must decide
+        (a mass matrix that is not positive, non-finite numbers).
+    """
+    k = torque_constants(params, model)
+    alpha, beta, lam, mee = k.alpha, k.beta, k.lam, k.mee
+    gx, gy, gz = k.gx, k.gy, k.gz
+    t1, t2, d3, w1, w2, w3 = x
+    if not all(map(math.isfinite, x)) or not all(map(math.isfinite, u)):
+        return None
+    # --- joint accelerations and their Jacobian (dynamics._torque_qdd_jac)
+    ir = (alpha + beta * d3) * d3 * d3
+    dir_ = (2.0 * alpha + 3.0 * beta * d3) * d3
+    ddir = 2.0 * alpha + 6.0 * beta * d3
+    s2t, c2t = math.sin(2.0 * t2), math.cos(2.0 * t2)
+    h = 0.5 * (1.0 - s2t)
+    m1, m2, m3 = ir * h + k.a0, ir + k.a1, mee + lam * d3 + k.a2
+    if not (m1 > 0.0 and m2 > 0.0 and m3 > 0.0):
+        return None
+    i1, i2 = 1.0 / m1, 1.0 / m2  # d3_ddot does not bend the boom: M_33 is not needed
+    c1, s1, c2, s2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
+    cp, cm = c1 + 1.0, c1 - 1.0
+    uu = (0.5 * (s2 * cp - c2 * cm), -s1 * (c2 - s2) * _R2, 0.5 * (c2 * cp - s2 * cm))
+    tt = (0.5 * (c2 * cp + s2 * cm), s1 * (c2 + s2) * _R2, 0.5 * (-s2 * cp - c2 * cm))  # du/dtheta2
+    ku, kt = _kv(uu), _kv(tt)
+    gu = gx * uu[0] + gy * uu[1] + gz * uu[2]
+    g1 = gx * ku[0] + gy * ku[1] + gz * ku[2]
+    g2 = gx * tt[0] + gy * tt[1] + gz * tt[2]
+    kku, kkt = _kv(ku), _kv(kt)
+    g11 = gx * kku[0] + gy * kku[1] + gz * kku[2]  # d2u/dtheta1^2 = z1 x (z1 x u)
+    g12 = gx * kt[0] + gy * kt[1] + gz * kt[2]  # d2u/dtheta1 dtheta2 = z1 x du/dtheta2
+    kk = mee * d3 + 0.5 * lam * d3 * d3
+    dk = mee + lam * d3
+    m11_2, m11_3 = -ir * c2t, dir_ * h
+    r1, r2, r3 = u[0] + g1 * kk, u[1] + g2 * kk, u[2] + gu * dk
+    dq = [
+        [g11 * kk, g12 * kk, g1 * dk, 0.0, 0.0, 0.0],
+        [g12 * kk, -gu * kk, g2 * dk, 0.0, 0.0, 0.0],
+        [g1 * dk, g2 * dk, gu * lam, 0.0, 0.0, 0.0],
+    ]
+    if k.coriolis:
+        m11_22, m11_23, m11_33 = 2.0 * ir * s2t, -dir_ * c2t, ddir * h
+        w11, w22 = w1 * w1, w2 * w2
+        r1 -= (m11_2 * w2 + m11_3 * w3) * w1
+        r2 -= dir_ * w3 * w2 - 0.5 * m11_2 * w11
+        r3 -= 0.5 * lam * w3 * w3 - 0.5 * (m11_3 * w11 + dir_ * w22)
+        dq[0][1] -= (m11_22 * w2 + m11_23 * w3) * w1
+        dq[0][2] -= (m11_23 * w2 + m11_33 * w3) * w1
+        dq[1][1] += 0.5 * m11_22 * w11
+        dq[1][2] -= ddir * w3 * w2 - 0.5 * m11_23 * w11
+        dq[2][1] += 0.5 * m11_23 * w11
+        dq[2][2] += 0.5 * (m11_33 * w11 + ddir * w22)
+        dq[0][3:] = [-(m11_2 * w2 + m11_3 * w3), -m11_2 * w1, -m11_3 * w1]
+        dq[1][3:] = [m11_2 * w1, -dir_ * w3, -dir_ * w2]
+        dq[2][3:] = [m11_3 * w1, dir_ * w2, -lam * w3]
+    a1, a2 = r1 * i1, r2 * i2
+    dq[0][1] -= a1 * m11_2
+    dq[0][2] -= a1 * m11_3
+    dq[1][2] -= a2 * dir_
+    dq0 = [v * i1 for v in dq[0]]
+    dq1 = [v * i2 for v in dq[1]]
+    # --- root moment and its Jacobians (safety.root_moment_jacobians)
+    kkku = _kv(kku)
+    udot = _comb((w1, ku), (w2, tt))
+    w11, w12, w22 = w1 * w1, 2.0 * w1 * w2, w2 * w2
+    uddot = _comb((a1, ku), (a2, tt), (w11, kku), (w12, kt), (-w22, uu))
+    sm1 = mee * d3 + 0.5 * lam * d3 * d3
+    sm2 = mee * d3 * d3 + lam * d3**3 / 3.0
+    ds1 = mee + lam * d3
+    ds2 = 2.0 * mee * d3 + lam * d3 * d3
+    s1w3 = 2.0 * sm1 * w3
+    f_lin = (2.0 * w3 * udot[0] - gx, 2.0 * w3 * udot[1] - gy, 2.0 * w3 * udot[2] - gz)
+    f_vec = _comb((sm1, f_lin), (sm2, uddot))
+    cols = [
+        _comb(
+            (s1w3 * w1, kku),
+            (s1w3 * w2, kt),
+            (sm2 * a1, kku),
+            (sm2 * a2, kt),
+            (sm2 * w11, kkku),
+            (sm2 * w12, kkt),
+            (-sm2 * w22, ku),
+        ),  # fmt: skip
+        _comb(
+            (s1w3 * w1, kt),
+            (-s1w3 * w2, uu),
+            (sm2 * a1, kt),
+            (-sm2 * a2, uu),
+            (sm2 * w11, kkt),
+            (-sm2 * w12, ku),
+            (-sm2 * w22, tt),
+        ),  # fmt: skip
+        _comb((ds1, f_lin), (ds2, uddot)),
+        _comb((s1w3, ku), (2.0 * sm2 * w1, kku), (2.0 * sm2 * w2, kt)),
+        _comb((s1w3, tt), (2.0 * sm2 * w1, kt), (-2.0 * sm2 * w2, uu)),
+        _comb(
+            (2.0 * sm1, udot),
+        ),
+    ]
+    m = _cross(uu, f_vec)
+    dm_dx = [_cross(uu, c) for c in cols]  # columns
+    e0, e1 = _cross(ku, f_vec), _cross(tt, f_vec)
+    dm_dx[0] = (dm_dx[0][0] + e0[0], dm_dx[0][1] + e0[1], dm_dx[0][2] + e0[2])
+    dm_dx[1] = (dm_dx[1][0] + e1[0], dm_dx[1][1] + e1[1], dm_dx[1][2] + e1[2])
+    q1, q2 = (
+        _cross(uu, (sm2 * ku[0], sm2 * ku[1], sm2 * ku[2])),
+        _cross(uu, (sm2 * tt[0], sm2 * tt[1], sm2 * tt[2])),
+    )
+    norm = math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
+    scale = 1.0 / norm if norm > 0.0 else 1.0
+    e = (m[0] * scale, m[1] * scale, m[2] * scale)
+    eq1 = e[0] * q1[0] + e[1] * q1[1] + e[2] * q1[2]
+    eq2 = e[0] * q2[0] + e[1] * q2[1] + e[2] * q2[2]
+    grad_x = [
+        e[0] * c[0] + e[1] * c[1] + e[2] * c[2] + eq1 * dq0[j] + eq2 * dq1[j] for j, c in enumerate(dm_dx)
+    ]
+    grad_u = [eq1 * i1, eq2 * i2, 0.0]
+    out = [norm, *grad_x, *grad_u]
+    if not all(map(math.isfinite, out)):
+        return None
+    return norm, grad_x, grad_u

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from policies.constraints import BendingMomentConstraint, StageConstraint
@@ -169,8 +169,9 @@ def test_bad_shapes_raise() -> None:
         root_moment(np.zeros(6), np.zeros(2), MARS)
 
 
-def test_constraint_reuses_shifted_rows_bit_for_bit() -> None:
-    """The MPC pattern (previous plan shifted by one, new first state) and partial overlaps."""
+def test_constraint_reuses_shifted_rows() -> None:
+    """The MPC pattern (previous plan shifted by one, new first state) and partial overlaps: the same
+    values as a fresh evaluation (reused rows bit for bit, the few new ones to round-off)."""
     rng = np.random.default_rng(5)
     n = 30
     xs = np.column_stack(
@@ -193,8 +194,40 @@ def test_constraint_reuses_shifted_rows_bit_for_bit() -> None:
         want = fresh.evaluate(vx, vu)
         fresh._memo.clear()
         for a, b in zip(got, want, strict=True):
-            np.testing.assert_array_equal(a, b)
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
     # what the caller gets is its own copy: writing into it does not change later answers
     g, gx, _ = con.evaluate(xs, us)
     gx[:] = 0.0
     np.testing.assert_array_equal(con.evaluate(xs, us)[1], fresh.evaluate(xs, us)[1])
+
+
+@pytest.mark.parametrize("model", ["lagrangian", "paper"])
+@pytest.mark.parametrize("gravity", ["earth", "mars", "moon", "zero"])
+@pytest.mark.parametrize("armature", [True, False])
+@settings(max_examples=40, deadline=None)
+@given(x=state, u=inputs)
+def test_scalar_bending_row_equals_batched(
+    model: str, gravity: str, armature: bool, x: np.ndarray, u: np.ndarray
+) -> None:
+    from reachboom_gym.model.scalar import bending_row_scalar
+
+    p = BoomParams.with_gravity(gravity, **({} if armature else {"armature": (0.0, 0.0, 0.0)}))
+    r = bending_row_scalar(x.tolist(), u.tolist(), p, model)
+    try:
+        with np.errstate(all="ignore"):
+            norm, gx, gu = bending_moment_jacobians(x[None], u[None], p, model)
+    except ValueError:  # singular mass matrix (zero armature at theta2 = pi/4): the scalar path declines
+        assert r is None
+        return
+    ref = np.r_[norm[0], gx[0], gu[0]]
+    if not np.all(np.isfinite(ref)):
+        assert r is None
+        return
+    assert r is not None
+    got = np.r_[r[0], r[1], r[2]]
+    if norm[0] < 1e-9:  # |M| has no gradient at 0: the directions are round-off; compare the norm only
+        assert abs(got[0] - ref[0]) <= 1e-12
+        return
+    # the gradients contain M / |M|: round-off in M (~1e-16 N*m) shows up divided by |M|
+    tol = (1e-11 + 1e-14 / norm[0]) * (1.0 + np.abs(ref))
+    assert np.all(np.abs(got - ref) <= tol), np.max(np.abs(got - ref))
