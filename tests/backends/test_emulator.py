@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
+from typing import Any
 
 import dynamixel_sdk as sdk
 import numpy as np
@@ -179,6 +180,47 @@ def test_reply_faults(bus: MotorBus, emulator: EmulatorProcess) -> None:
     assert time.perf_counter() - t0 >= 0.005
     s = emulator.stats()
     assert (s["dropped"], s["corrupted"], s["delayed"]) == (1, 1, 1)
+
+
+def test_late_reply_of_an_earlier_read_is_not_misparsed(
+    emulator: EmulatorProcess, hw_config: DynamixelConfig
+) -> None:
+    """A READ times out and its reply arrives late, during the next READ of another length. The SDK's
+    ``readTxRx`` takes that packet (right ID) and slices its bytes as the answer -- here the low byte of
+    Present Position read as Return Delay Time. ``MotorBus.read`` drops it by its declared length and
+    returns the real answer."""
+    from reachboom_gym.backends.dynamixel.control_table import register
+
+    b = MotorBus(emulator.port, hw_config.baudrate, hw_config.ids, latency_ms=2.0)
+    b.open()
+    try:
+        b.write("Return_Delay_Time", 1, 0)
+        low_byte = emulator.register(1, "Present_Position") & 0xFF
+        assert low_byte != 0  # theta1 at 1556 ticks: 0x14
+
+        def after_a_late_reply(read: Any) -> Any:
+            # the position reply comes 0.1 s late: after the 6 ms timeout and the next request
+            emulator.inject(Fault("delay", ids=(1,), delay_s=0.1))
+            b.port.latency_ms = 2.0
+            with pytest.raises(BusError) as e:
+                b.read("Present_Position", 1)
+            assert e.value.kind == "timeout"
+            b.port.latency_ms = 150.0  # the next request waits long enough to see the late packet
+            return read()
+
+        addr, _ = register("Return_Delay_Time")
+        value, result, _ = after_a_late_reply(lambda: b.packet.read1ByteTxRx(b.port, 1, addr))
+        assert result == sdk.COMM_SUCCESS and value == low_byte  # the SDK's misparse, reproduced
+        b.recover()
+        time.sleep(0.15)  # let the real reply of that read drain
+        stale = b.stale_replies
+        assert after_a_late_reply(lambda: b.read("Return_Delay_Time", 1)) == 0
+        assert b.stale_replies == stale + 1
+        # a write's status (no data) is not taken from a late read reply either
+        after_a_late_reply(lambda: b.write("LED", 1, 1))
+        assert b.stale_replies == stale + 2 and emulator.register(1, "LED") == 1
+    finally:
+        b.close()
 
 
 def test_corrupted_instruction_gets_a_crc_error_status(emulator: EmulatorProcess) -> None:

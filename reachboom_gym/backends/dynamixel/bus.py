@@ -107,6 +107,8 @@ class MotorBus:
         self._writers: dict[str, sdk.GroupSyncWrite] = {}
         self._readers: dict[tuple[int, int], sdk.GroupSyncRead] = {}
         self.is_open = False
+        #: status packets dropped because their ID or length did not fit the request (late replies)
+        self.stale_replies = 0
 
     # ---- port ----------------------------------------------------------------------------
     def open(self) -> None:
@@ -157,34 +159,54 @@ class MotorBus:
         except Exception:  # noqa: BLE001 - the port may be gone; the next write says so
             pass
 
-    # ---- single motor --------------------------------------------------------------------
+    # ---- single motor ---------------------------------------------------------------------
+    # Every single-motor transaction waits for a status packet of the right ID *and* length
+    # (``_read_status``), not the SDK's ``txRxPacket``, which takes the first packet with the right ID:
+    # a late reply to an earlier request of another length would pass for this one's.
+    def _single(self, dxl_id: int, instruction: int, params: list[int], n_reply: int, what: str) -> list[int]:
+        """Send one instruction to ``dxl_id``; return the data of its status packet (``n_reply`` bytes).
+
+        Raises:
+            ValueError: ``dxl_id`` is not a unicast ID (0..252).
+            BusError: no such status packet before the SDK's packet timeout, or it reports an error.
+        """
+        if not 0 <= dxl_id < sdk.BROADCAST_ID:
+            raise ValueError(f"motor id must be in [0, 252], got {dxl_id!r}")
+        tx = [0] * (10 + len(params))
+        tx[dxl_p2.PKT_ID] = dxl_id
+        tx[dxl_p2.PKT_LENGTH_L] = (len(params) + 3) & 0xFF
+        tx[dxl_p2.PKT_LENGTH_H] = (len(params) + 3) >> 8
+        tx[dxl_p2.PKT_INSTRUCTION] = instruction
+        tx[dxl_p2.PKT_PARAMETER0 : dxl_p2.PKT_PARAMETER0 + len(params)] = params
+        result = self._guard(self.packet.txPacket, self.port, tx)
+        if result != sdk.COMM_SUCCESS:
+            self._check(result, 0, (dxl_id,), what)
+        self.port.setPacketTimeout(11 + n_reply)
+        data, result, err = self._guard(self._read_status, dxl_id, n_reply)
+        self._check(result, err & ~ALERT_BIT, (dxl_id,), what)
+        return data
+
     def ping(self, dxl_id: int) -> int:
         """Model number of motor ``dxl_id``."""
-        model, result, err = self._guard(self.packet.ping, self.port, dxl_id)
-        self._check(result, err, (dxl_id,), "ping")
-        return int(model)
+        data = self._single(dxl_id, sdk.INST_PING, [], 3, "ping")
+        return data[0] | data[1] << 8
 
     def read(self, name: str, dxl_id: int) -> int:
         """Read one register of one motor (signed where signed)."""
         addr, size = register(name)
-        fn = {1: self.packet.read1ByteTxRx, 2: self.packet.read2ByteTxRx, 4: self.packet.read4ByteTxRx}[size]
-        value, result, err = self._guard(fn, self.port, dxl_id, addr)
-        self._check(result, err & ~ALERT_BIT, (dxl_id,), f"read {name}")
-        return to_signed(value, size) if name in SIGNED_REGISTERS else int(value)
+        data = self._single(dxl_id, sdk.INST_READ, [addr & 0xFF, addr >> 8, size, 0], size, f"read {name}")
+        value = int.from_bytes(bytes(data), "little")
+        return to_signed(value, size) if name in SIGNED_REGISTERS else value
 
     def write(self, name: str, dxl_id: int, value: int) -> None:
         """Write one register of one motor and check the status packet."""
         addr, size = register(name)
-        fn = {1: self.packet.write1ByteTxRx, 2: self.packet.write2ByteTxRx, 4: self.packet.write4ByteTxRx}[
-            size
-        ]
-        result, err = self._guard(fn, self.port, dxl_id, addr, to_unsigned(value, size))
-        self._check(result, err & ~ALERT_BIT, (dxl_id,), f"write {name}={value}")
+        raw = list(to_unsigned(value, size).to_bytes(size, "little"))
+        self._single(dxl_id, sdk.INST_WRITE, [addr & 0xFF, addr >> 8, *raw], 0, f"write {name}={value}")
 
     def reboot(self, dxl_id: int) -> None:
         """REBOOT instruction (torque off, errors cleared, multi-turn position lost)."""
-        result, err = self._guard(self.packet.reboot, self.port, dxl_id)
-        self._check(result, err & ~ALERT_BIT, (dxl_id,), "reboot")
+        self._single(dxl_id, sdk.INST_REBOOT, [], 0, "reboot")
 
     def _check(self, result: int, err: int, ids: tuple[int, ...], what: str) -> None:
         if result != sdk.COMM_SUCCESS:
@@ -220,11 +242,12 @@ class MotorBus:
     def _read_status(self, dxl_id: int, length: int) -> tuple[list[int], int, int]:
         """The status packet of ``dxl_id`` carrying exactly ``length`` data bytes: (data, result, error).
 
-        The SDK's ``readRx`` takes the first packet with the right ID and slices ``length`` bytes out
-        of it whatever its size, so a late reply to an earlier, longer request (a timed-out state read)
-        passes for this one and is misparsed (seen: garbage hardware-error bits, a "rebooted" boom).
-        Here such a packet is dropped by its declared length and the wait goes on until the SDK's
-        packet timeout.
+        The SDK's ``readRx``/``txRxPacket`` take the first packet with the right ID and slice ``length``
+        bytes out of it whatever its size, so a late reply to an earlier request of another length (a
+        timed-out state read) passes for this one and is misparsed (seen: garbage hardware-error bits, a
+        "rebooted" boom). Here such a packet is dropped by its declared length (counted in
+        :attr:`stale_replies`) and the wait goes on until the SDK's packet timeout. A status packet
+        without data that reports an instruction error (the motor refusing the request) is accepted.
         """
         p2 = dxl_p2
         while True:
@@ -232,12 +255,14 @@ class MotorBus:
             if result != sdk.COMM_SUCCESS:
                 return [], result, 0
             n_params = sdk.DXL_MAKEWORD(rx[p2.PKT_LENGTH_L], rx[p2.PKT_LENGTH_H]) - 4  # - instr, err, CRC
-            if rx[p2.PKT_ID] == dxl_id and n_params == length:
+            refused = n_params == 0 and rx[p2.PKT_ERROR] & 0x7F
+            if rx[p2.PKT_ID] == dxl_id and (n_params == length or refused):
                 return (
-                    list(rx[p2.PKT_PARAMETER0 + 1 : p2.PKT_PARAMETER0 + 1 + length]),
+                    list(rx[p2.PKT_PARAMETER0 + 1 : p2.PKT_PARAMETER0 + 1 + n_params]),
                     result,
                     rx[p2.PKT_ERROR],
                 )
+            self.stale_replies += 1
 
     def sync_read(self, names: tuple[str, ...], ids: tuple[int, ...] | None = None) -> SyncReadResult:
         """One GroupSyncRead of the contiguous block covering ``names`` from every motor."""
@@ -262,10 +287,8 @@ class MotorBus:
                 raise BusError(
                     f"sync read, motor {i}: {self.packet.getTxRxResult(result)}", _comm_kind(result), (i,)
                 )
-            if len(data) != length:  # a stale reply of another request with this ID
-                raise BusError(
-                    f"sync read, motor {i}: {len(data)} data bytes, expected {length}", "corrupt", (i,)
-                )
+            if len(data) != length:  # the motor refused the request (no data, an instruction error)
+                raise BusError(f"sync read, motor {i}: {self.packet.getRxPacketError(err)}", "packet", (i,))
             group.data_dict[i] = data
             errors[i] = int(err)
         group.last_result = True
