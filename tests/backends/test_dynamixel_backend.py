@@ -254,7 +254,8 @@ def test_host_stall_trips_the_watchdog_and_recovers(
 
 def test_prototype_rate_fits_a_57600_baud_bus(tmp_path: Path) -> None:
     """With serial transfer time modelled, the shipped 20 Hz loop keeps its schedule at 57600 baud and
-    a 50 Hz loop cannot (5 cycles x 18.9 ms + the health check exceed the 0.1 s step)."""
+    a 50 Hz loop cannot (5 cycles x 18.9 ms + the health check exceed the 0.1 s step: slots are
+    skipped or start more than a period late)."""
     base = DynamixelConfig.prototype(
         homing="assume_home", latency_timer_ms=16.0, max_retries=5, bus_watchdog_s=0.3
     )  # the SDK's default 16 ms latency term: at 57600 baud a shorter one times replies out in flight
@@ -275,7 +276,7 @@ def test_prototype_rate_fits_a_57600_baud_bus(tmp_path: Path) -> None:
                         run_cycles = []
                         for _ in range(8):
                             _, info = be.step(np.array([0.0, 0.0, 0.2]))
-                            overruns[rate] += info["timing"]["overruns"]
+                            overruns[rate] += info["timing"]["overruns"] + info["timing"]["skipped"]
                             run_cycles.append(info["timing"]["read_latency_mean_s"])
                 cycle += run_cycles
                 break
@@ -285,7 +286,7 @@ def test_prototype_rate_fits_a_57600_baud_bus(tmp_path: Path) -> None:
                 if attempt == 2:
                     raise
     assert 0.012 < float(np.median(cycle)) < 0.04  # 63 reply + 17 request bytes at 57600 baud
-    assert overruns[20.0] <= 2 and overruns[50.0] >= 6  # 50 Hz: one per step; 20 Hz: CPU noise only
+    assert overruns[20.0] <= 2 and overruns[50.0] >= 6  # 50 Hz: about one per step; 20 Hz: CPU noise only
 
 
 def test_reversed_motor_direction(hw_config: DynamixelConfig, tmp_path: Path) -> None:
@@ -319,3 +320,69 @@ def test_calibration_gap_with_a_hysteretic_boom(hw_config: DynamixelConfig, tmp_
                 x, _ = be.step(np.array([0.0, 0.0, -0.15]))
             gap_back = x[2] - emu.joint_state()[2]
     assert abs(gap_out) > 0.005 and abs(gap_back - gap_out) > 0.005
+
+
+def _cycle_rows(path: Path) -> dict[str, np.ndarray]:
+    rows = [r for r in _log(path) if r["cycle"] not in ("", "-1") and int(r["step"]) >= 1]
+    return {k: np.array([float(r[k]) for r in rows]) for k in ("t_cycle", "lateness_s", "step", "cycle")}
+
+
+def test_fixed_schedule_catches_up_after_a_host_stall(hw_config: DynamixelConfig, tmp_path: Path) -> None:
+    """100 Hz, one cycle per step: a 45 ms stall of the caller (4.5 periods) is caught up, not lost.
+    Every cycle's slot (start - lateness) lies on one grid t0 + k/rate: the schedule does not drift."""
+    cfg = hw_config.replace(rate_hz=100.0)
+    with (
+        EmulatorProcess(cfg) as emu,
+        DynamixelBackend(cfg, dt=0.01, port=emu.port, log_path=tmp_path / "l.csv") as be,
+    ):
+        be.reset(X_START)
+        restarts = 0
+        for k in range(40):
+            if k == 10:
+                time.sleep(0.045)
+            _, info = be.step(np.zeros(3))
+            restarts += info["timing"]["restarts"]
+    log = _cycle_rows(tmp_path / "l.csv")
+    slots = log["t_cycle"] - log["lateness_s"]
+    assert log["t_cycle"].size == 40
+    if restarts == 0:  # (a scheduler stall of this machine beyond max_lag_s restarts the grid)
+        np.testing.assert_allclose(np.diff(slots), 0.01, atol=3e-6)
+    assert log["lateness_s"][10] > 0.03  # the step after the stall started late...
+    assert np.min(log["lateness_s"][-10:]) < 0.01  # ...and the loop got back onto its schedule
+
+
+def test_a_stall_longer_than_max_lag_restarts_the_schedule(
+    hw_config: DynamixelConfig, tmp_path: Path
+) -> None:
+    cfg = hw_config.replace(rate_hz=100.0, max_lag_s=0.05)
+    with (
+        EmulatorProcess(cfg) as emu,
+        DynamixelBackend(cfg, dt=0.01, port=emu.port, log_path=tmp_path / "l.csv") as be,
+    ):
+        be.reset(X_START)
+        be.step(np.zeros(3))
+        time.sleep(0.15)
+        _, info = be.step(np.zeros(3))
+        assert info["timing"]["restarts"] == 1 and info["timing"]["overruns"] == 1
+        _, info = be.step(np.zeros(3))
+        assert info["timing"]["restarts"] == 0
+
+
+def test_slots_passed_in_a_slow_read_are_skipped(
+    backend: DynamixelBackend, emulator: EmulatorProcess, tmp_path: Path
+) -> None:
+    """A reply 60 ms late (3 periods at 50 Hz) inside a step: the slots that passed meanwhile are
+    skipped (no burst of commands), the step's last cycle still runs, the grid is kept."""
+    backend.reset(X_START)
+    backend.step(np.zeros(3))
+    emulator.inject(Fault("delay", ids=(1,), delay_s=0.06, skip=1))
+    _, info = backend.step(np.zeros(3))
+    assert info["timing"]["skipped"] >= 1 and info["timing"]["cycles"] == 5
+    backend.step(np.zeros(3))
+    backend.close()
+    log = _cycle_rows(tmp_path / "log.csv")
+    step2 = log["step"] == 2
+    assert step2.sum() == 5 - info["timing"]["skipped"] and log["cycle"][step2][-1] == 4
+    slots = log["t_cycle"] - log["lateness_s"]
+    ks = np.round((slots - slots[0]) / 0.02)
+    np.testing.assert_allclose(slots, slots[0] + 0.02 * ks, atol=3e-6)

@@ -49,12 +49,15 @@ from reachboom_gym.backends.dynamixel.units import (
 )
 
 STATE_REGISTERS = ("Present_Load", "Present_Velocity", "Present_Position")
+#: the health check (torque, LED/homed, hardware error, watchdog: 2 sync reads) runs after a step at
+#: most this often; hardware errors are also seen on every state read's Alert bit
+HEALTH_PERIOD_S = 0.1
 HEALTH_REGISTERS = ("Torque_Enable", "LED", "Hardware_Error_Status")
 #: ticks/s per velocity unit
 _TICKS_S_PER_UNIT = RAD_S_PER_VELOCITY_UNIT / RAD_PER_TICK
 
 LOG_COLUMNS = (
-    ["t", "step", "cycle"]
+    ["t", "t_cycle", "step", "cycle"]
     + [f"u_{k}" for k in range(3)]
     + [f"v_cmd_{k}" for k in range(3)]
     + [f"goal_units_{k}" for k in range(3)]
@@ -134,10 +137,12 @@ class DynamixelBackend(Backend):
         self._step_count = 0
         self._deadline = 0.0
         self._t0 = time.perf_counter()
+        self._t_cycle = self._t0
         self._closed = False
         self.last_error: str | None = None
         self.watchdog_recoveries = 0
         self._last_io = time.perf_counter()
+        self._last_health = -np.inf
         self.hardware_errors: dict[str, list[str]] = {}
         self._hw_status: dict[str, list[str]] = {j.name: [] for j in cfg.joints}
         self.samples = 0
@@ -237,9 +242,10 @@ class DynamixelBackend(Backend):
         if not alerted:
             return
         names = {}
+        retrying = _RetryingBus(self.bus, self.config.max_retries)
         for i in alerted:
             try:
-                names[i] = decode_hardware_error(self.bus.read("Hardware_Error_Status", i))
+                names[i] = decode_hardware_error(retrying.read("Hardware_Error_Status", i))
             except BusError:
                 names[i] = ["unreadable"]
         joints = {self.config.joints[self._ids.index(i)].name: n for i, n in names.items()}
@@ -287,7 +293,7 @@ class DynamixelBackend(Backend):
         return None
 
     def _check_health(self) -> list[str]:
-        """Once per step: torque still on, no latched error, boom still homed, watchdog not tripped.
+        """After a step (at most every HEALTH_PERIOD_S): torque on, no latched error, boom homed, watchdog.
 
         A tripped Bus Watchdog (the host was silent too long; the motors stopped themselves) is
         cleared and re-armed, and the velocity integrator restarts from rest: returns ``["watchdog"]``.
@@ -372,14 +378,21 @@ class DynamixelBackend(Backend):
         return n.astype(np.int64), v
 
     def _cycle(self, v: np.ndarray, u: np.ndarray, cycle: int, event: str = "") -> dict[str, float]:
-        """One loop cycle at the next deadline: sync write, sync read, log."""
+        """One loop cycle in its slot of the fixed schedule: sync write, sync read, log.
+
+        Slot k starts at t0 + k * period (deadlines advance by exactly one period: no drift). A cycle
+        that starts late by up to ``config.max_lag_s`` keeps the schedule, so the next cycles start at
+        once until it is caught up and the loop keeps its rate through a short stall; a longer lag
+        restarts the schedule from now.
+        """
         now = _wait_until(self._deadline)
         lateness = now - self._deadline
         overrun = lateness > self.period
-        if overrun:  # the caller (or the bus) was away longer than a cycle: re-anchor the schedule
+        restart = lateness > max(self.config.max_lag_s, self.period)
+        if restart:  # the caller (or the bus) was away too long: restart the schedule from now
             self._deadline = now
-            lateness = 0.0
         self._deadline += self.period
+        self._t_cycle = now
         units, v = self._to_units(v)
         retries = 0
         while True:
@@ -403,6 +416,7 @@ class DynamixelBackend(Backend):
             "retries": retries,
             "start": now,
             "overrun": overrun,
+            "restart": restart,
         }
 
     def _log_row(
@@ -424,6 +438,7 @@ class DynamixelBackend(Backend):
         self._log.writerow(
             [
                 f"{t:.6f}",
+                f"{self._t_cycle - self._t0:.6f}",
                 self._step_count,
                 cycle,
                 *(f"{a:.6g}" for a in u),
@@ -497,8 +512,10 @@ class DynamixelBackend(Backend):
 
         Returns:
             The measured state (6,) after the last cycle and ``info`` with ``timing`` (period jitter,
-            read/write latency, lateness, s; ``overruns``: cycles that started more than a period late,
-            after which the schedule restarts), ``loads`` (3,) (fraction of stall torque),
+            read/write latency, lateness, s; ``overruns``: cycles that started more than a period late;
+            ``restarts``: cycles later than ``config.max_lag_s``, after which the schedule restarted;
+            ``skipped``: slots of this step that had passed before they could start, not sent),
+            ``loads`` (3,) (fraction of stall torque),
             ``commanded_velocity`` (3,), ``retries``, ``events`` (e.g. ``watchdog``: a tripped Bus
             Watchdog was cleared and the motion restarted from rest), ``samples``.
 
@@ -526,13 +543,23 @@ class DynamixelBackend(Backend):
             events += self._after_stall()
         v0 = self._x[3:].copy() if self.config.integrate_from == "measured" else self._v_cmd.copy()
         stats = []
+        skipped = 0
         for c in range(self.cycles):
+            if c < self.cycles - 1 and time.perf_counter() > self._deadline + self.period:
+                # this slot and the next have passed (a stall): skip it rather than send a burst of
+                # commands; the step's last cycle always runs, so the step still ends on schedule
+                self._deadline += self.period
+                skipped += 1
+                continue
             v = v0 + u * (c + 0.5) * self.period
             stats.append(self._cycle(v, u, c))
         self._v_cmd = v0 + u * self.dt
         if self.config.integrate_from != "reference":
             self._v_cmd = np.clip(self._v_cmd, -self._vlim, self._vlim)
-        events += [e for e in self._check_health() if e not in events]
+        now = time.perf_counter()
+        if now - self._last_health >= HEALTH_PERIOD_S - 0.5 * self.period:
+            self._last_health = now
+            events += [e for e in self._check_health() if e not in events]
         self._flush()
         starts = np.array([s["start"] for s in stats])
         periods = np.diff(starts) if starts.size > 1 else np.zeros(0)
@@ -546,6 +573,8 @@ class DynamixelBackend(Backend):
                 "write_latency_max_s": max(s["write_s"] for s in stats),
                 "cycles": self.cycles,
                 "overruns": int(sum(s["overrun"] for s in stats)),
+                "restarts": int(sum(s["restart"] for s in stats)),
+                "skipped": skipped,
             },
             "loads": self._loads.copy(),
             "commanded_velocity": np.clip(self._v_cmd, -self._vlim, self._vlim),
@@ -569,7 +598,8 @@ class DynamixelBackend(Backend):
     def _log_event(self, text: str) -> None:
         if self._log is not None:
             t = time.perf_counter() - self._t0
-            self._log.writerow([f"{t:.6f}", self._step_count, -1] + [""] * (len(LOG_COLUMNS) - 4) + [text])
+            blank = [""] * (len(LOG_COLUMNS) - 5)
+            self._log.writerow([f"{t:.6f}", "", self._step_count, -1, *blank, text])
 
     def _safe_stop(self, reason: str) -> None:
         """Best-effort: stop, torque off, close port, flush and close the log. Never raises."""
@@ -651,17 +681,19 @@ class _RetryingBus:
         self._call(self.bus.write, name, dxl_id, value)
 
 
+#: the deadline wait sleeps until this close to the deadline, then spins (sleep overshoots ~0.1 ms)
+SPIN_MARGIN_S = 5e-4
+
+
 def _wait_until(t: float) -> float:
-    """Sleep, then spin, until ``time.perf_counter() >= t``; return the time reached."""
+    """Sleep, then spin the last ``SPIN_MARGIN_S``, until ``time.perf_counter() >= t``; return the time."""
     while True:
         now = time.perf_counter()
         left = t - now
         if left <= 0:
             return now
-        if left > 0.002:
-            time.sleep(left - 0.0015)
-        elif left > 0.0002:
-            time.sleep(0)
+        if left > SPIN_MARGIN_S:
+            time.sleep(left - SPIN_MARGIN_S)
 
 
 __all__ = ["LOG_COLUMNS", "DynamixelBackend", "HardwareError"]

@@ -3,7 +3,7 @@
 The file the user edits (see ``xl430_prototype.toml`` next to this module)::
 
     [bus]      port, baudrate, latency_timer_ms, max_retries, bus_watchdog_ms, return_delay_us
-    [loop]     rate_hz, integrate_from ("command" | "reference" | "measured")
+    [loop]     rate_hz, integrate_from ("command" | "reference" | "measured"), max_lag_ms
     [joints.theta1] / [joints.theta2]   id, direction, zero_ticks, gear_ratio,
                                         velocity_limit (rad/s), accel_limit (rad/s^2),
                                         position_min, position_max (rad)
@@ -129,6 +129,11 @@ class DynamixelConfig:
             held inside the speed limits: anti-windup, for closed loops), ``reference`` (the unclamped
             integral of every input so far: an open-loop plan's own velocity profile; only the
             outgoing commands are clamped, as when the paper played its plans) or ``measured``.
+        max_lag_s: the loop keeps a fixed schedule (cycle k starts at t0 + k / rate_hz, no drift).
+            After a stall, slots of a step that have passed are skipped, but each step's last cycle
+            runs, so steps keep their schedule: a step late by up to this much is followed by the
+            next ones at once until the schedule is caught up (the step rate holds through short
+            stalls); a longer lag restarts the schedule from now (``info["timing"]["restarts"]``).
         homing: what to do when the boom's multi-turn position is unknown (``refuse``/``assume_home``).
         home_length: boom length assumed by ``assume_home``, m.
         model_number: expected Model Number (1060: XL430-W250).
@@ -144,6 +149,7 @@ class DynamixelConfig:
     bus_watchdog_s: float = 0.1
     return_delay_us: int = 0
     integrate_from: str = "command"
+    max_lag_s: float = 0.1
     homing: str = "refuse"
     home_length: float = 0.2
     model_number: int = XL430_W250_MODEL_NUMBER
@@ -165,6 +171,8 @@ class DynamixelConfig:
             _check_joint(j)
         if not (np.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 1000.0):
             raise ValueError(f"rate_hz must be in [1, 1000] Hz, got {self.rate_hz!r}")
+        if not (np.isfinite(self.max_lag_s) and 0.0 <= self.max_lag_s <= 1.0):
+            raise ValueError(f"max_lag_s must be in [0, 1] s, got {self.max_lag_s!r}")
         if not (0.0 <= self.latency_timer_ms <= 100.0):
             raise ValueError(f"latency_timer_ms must be in [0, 100], got {self.latency_timer_ms!r}")
         if int(self.max_retries) != self.max_retries or not 0 <= self.max_retries <= 100:
@@ -252,7 +260,7 @@ class DynamixelConfig:
             },
             "[bus]",
         )
-        _no_unknown(loop, {"rate_hz", "integrate_from"}, "[loop]")
+        _no_unknown(loop, {"rate_hz", "integrate_from", "max_lag_ms"}, "[loop]")
         joints_d = data.get("joints", {})
         _no_unknown(joints_d, set(JOINT_NAMES), "[joints]")
         missing = [n for n in JOINT_NAMES if n not in joints_d]
@@ -270,6 +278,7 @@ class DynamixelConfig:
             "protocol": float(bus.get("protocol", 2.0)),
             "rate_hz": float(loop.get("rate_hz", 50.0)),
             "integrate_from": str(loop.get("integrate_from", "command")),
+            "max_lag_s": float(loop.get("max_lag_ms", 100.0)) / 1000.0,
             "homing": str(boom.pop("homing", "refuse")),
             "home_length": float(boom.pop("home_length", 0.2)),
             "joints": tuple(_joint_from_dict(n, joints_d[n], base_dir) for n in JOINT_NAMES),

@@ -133,21 +133,28 @@ def read_log(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def summarize_log(path: str | Path, period: float | None = None) -> dict[str, float]:
-    """Timing statistics of a backend log: period jitter, read/write latency (s), retries, samples.
+    """Timing statistics of a backend log: period jitter, lateness, read/write latency (s), retries.
 
-    Jitter is |actual cycle period - nominal| over consecutive cycles (including across steps).
+    Jitter is |actual cycle period - nominal| over consecutive cycles (including across steps), from
+    the cycles' start times (``t_cycle``: when the sync write went out; logs without it use ``t``, the
+    end of each cycle, which adds the read latency's variation). Lateness is how far each cycle started
+    after its slot of the fixed schedule; ``late_2ms_frac`` the fraction of cycles more than 2 ms late.
     """
     log = read_log(path)
-    t = log["t"]
+    t = log["t_cycle"] if "t_cycle" in log else log["t"]
     d = np.diff(t)
     nominal = period if period is not None else float(np.median(d))
     jitter = np.abs(d - nominal)
+    late = log["lateness_s"]
     return {
         "samples": float(t.size),
         "period_s": nominal,
         "jitter_p50_s": float(np.percentile(jitter, 50)),
         "jitter_p99_s": float(np.percentile(jitter, 99)),
         "jitter_max_s": float(np.max(jitter)),
+        "lateness_p50_s": float(np.percentile(late, 50)),
+        "lateness_p99_s": float(np.percentile(late, 99)),
+        "late_2ms_frac": float(np.mean(late > 2e-3)),
         "read_median_s": float(np.median(log["read_s"])),
         "read_p99_s": float(np.percentile(log["read_s"], 99)),
         "write_median_s": float(np.median(log["write_s"])),

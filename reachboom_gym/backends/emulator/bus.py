@@ -78,6 +78,8 @@ class EmulatedBus:
         self.events: list[tuple[float, Fault]] = []
         self.stats = BusStats()
         self.last_packet = -math.inf
+        #: when the transport last saw bytes waiting (a packet not yet handled); the watchdog counts it
+        self.heard_at = -math.inf
         self._bus_free = -math.inf
         self._qd_prev = np.zeros(3)
         self.vanish_at: float | None = None
@@ -121,7 +123,7 @@ class EmulatedBus:
             dev = self.devices[dxl_id]
             gain = self.cals[i].slope(dev.shaft_ticks, dev.velocity) / RAD_PER_TICK  # joint units / shaft rad
             dev.load_torque = float((g[i] + tau_joint[i]) * gain)
-            if dev.watchdog(now, self.last_packet):
+            if dev.watchdog(now, max(self.last_packet, self.heard_at)):
                 self.stats.watchdog_trips += 1
             dev.step(dt, float(g[i] * gain))
 

@@ -112,6 +112,15 @@ class EmulatorProcess:
         """Bus counters and per-motor facts (torque, max |Goal Velocity| seen, rejected writes)."""
         return dict(self._call("stats"))
 
+    def timing(self) -> dict[str, float]:
+        """The emulator's own latency record: request-to-reply serve time and reply send lateness
+        (p50/p99/max, s; see :class:`~reachboom_gym.backends.emulator.server.ServerTiming`)."""
+        return dict(self._call("timing"))
+
+    def reset_timing(self) -> None:
+        """Forget the latency record (e.g. after setup traffic)."""
+        self._call("reset_timing")
+
     def torque_enabled(self) -> list[int]:
         """Torque Enable of every motor, in joint order."""
         return [self.register(i, "Torque_Enable") for i in self.config.ids]

@@ -16,7 +16,9 @@ import os
 import select
 import time
 import tty
+from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -25,6 +27,37 @@ from reachboom_gym.backends.emulator.bus import EmulatedBus
 from reachboom_gym.backends.emulator.protocol import PacketParser
 
 PHYSICS_DT = 2e-3
+#: after a stall of the emulator process the physics catches up in at most this many steps
+MAX_CATCH_UP_STEPS = 4
+#: how many recent timing samples the server keeps
+TIMING_SAMPLES = 20_000
+
+
+@dataclass
+class ServerTiming:
+    """The emulator's own latency record (recent samples, s).
+
+    Attributes:
+        serve_s: from waking with a request to its replies being queued (physics step included).
+        send_late_s: how late each reply left, against the time it was due (0 when transfer time is
+            not modelled: due = when the request was handled).
+        physics_steps: physics steps taken; catch_ups: wake-ups that had to catch up a stall.
+    """
+
+    serve_s: deque[float] = field(default_factory=lambda: deque(maxlen=TIMING_SAMPLES))
+    send_late_s: deque[float] = field(default_factory=lambda: deque(maxlen=TIMING_SAMPLES))
+    physics_steps: int = 0
+    catch_ups: int = 0
+
+    def summary(self) -> dict[str, float]:
+        """Percentiles (p50, p99, max) of both records, s, and the counters."""
+        out: dict[str, float] = {"physics_steps": self.physics_steps, "catch_ups": self.catch_ups}
+        for name in ("serve_s", "send_late_s"):
+            a = np.asarray(getattr(self, name), dtype=float)
+            for q, label in ((50, "p50"), (99, "p99"), (100, "max")):
+                out[f"{name[:-2]}_{label}_s"] = float(np.percentile(a, q)) if a.size else 0.0
+            out[f"{name[:-2]}_n"] = float(a.size)
+        return out
 
 
 class PtyServer:
@@ -46,6 +79,7 @@ class PtyServer:
         self._out: list[tuple[float, int, bytes]] = []
         self._seq = 0
         self.running = True
+        self.timing = ServerTiming()
         self._t_phys = time.monotonic()
         self.bus.last_packet = self._t_phys
 
@@ -56,7 +90,12 @@ class PtyServer:
             self._out.clear()
 
     def poll(self, max_wait: float = 1e-3) -> None:
-        """One iteration: wait for bytes/commands at most ``max_wait`` s, then serve and step."""
+        """One iteration: wait for bytes/commands at most ``max_wait`` s, then serve and step.
+
+        Order: read the request bytes, bring the physics up to now, answer, send what is due, then
+        control commands. A packet that waited in the pty while this process was not scheduled (a
+        stall no real motor has) counts as heard now, so it does not trip the Bus Watchdog.
+        """
         fds = [self.master] if self.master >= 0 else []
         if self.control is not None:
             fds.append(self.control.fileno())
@@ -68,9 +107,15 @@ class PtyServer:
             time.sleep(wait)
             ready = []
         now = time.monotonic()
-        self._step_physics(now)
-        if self.master >= 0 and self.master in ready:
-            self._receive(now)
+        packets = self._receive() if self.master >= 0 and self.master in ready else []
+        self._step_physics(now, heard=bool(packets))
+        for pkt in packets:
+            for t, b in self.bus.handle(pkt, now):
+                heapq.heappush(self._out, (t, self._seq, b))
+                self._seq += 1
+        if packets:
+            self.timing.serve_s.append(time.monotonic() - now)
+        self._send_due(time.monotonic())
         if self.control is not None and self.control.fileno() in ready:
             try:
                 cmd = self.control.recv()
@@ -82,32 +127,45 @@ class PtyServer:
             self._vanish()
         self._send_due(time.monotonic())
 
-    def _step_physics(self, now: float) -> None:
-        if now - self._t_phys > 0.2:  # the host process stalled us; don't replay it all at 1 kHz
+    def _step_physics(self, now: float, heard: bool = False) -> None:
+        """Advance the motors to ``now`` in PHYSICS_DT steps; after a stall of this process, in at most
+        MAX_CATCH_UP_STEPS longer steps (the motor model is stable for any step) so the catch-up does not
+        delay the reply."""
+        gap = now - self._t_phys
+        if gap > 0.2:  # the host process stalled us; don't replay it all
             self._t_phys = now - 0.2
-        while self._t_phys + PHYSICS_DT <= now:
-            self._t_phys += PHYSICS_DT
-            self.bus.advance(PHYSICS_DT, self._t_phys)
+            gap = 0.2
+        n = int(gap / PHYSICS_DT)
+        if n <= 0:
+            return
+        self.timing.physics_steps += n
+        if n > MAX_CATCH_UP_STEPS:
+            self.timing.catch_ups += 1
+        steps = min(n, MAX_CATCH_UP_STEPS)
+        dt = n * PHYSICS_DT / steps
+        if heard:
+            self.bus.heard_at = now
+        for _ in range(steps):
+            self._t_phys += dt
+            self.bus.advance(dt, self._t_phys)
 
-    def _receive(self, now: float) -> None:
+    def _receive(self) -> list[Any]:
         try:
             data = os.read(self.master, 4096)
         except OSError as e:
             if e.errno in (errno.EAGAIN, errno.EWOULDBLOCK):
-                return
+                return []
             raise
-        for pkt in self.parser.feed(data):
-            for t, b in self.bus.handle(pkt, now):
-                heapq.heappush(self._out, (t, self._seq, b))
-                self._seq += 1
+        return self.parser.feed(data)
 
     def _send_due(self, now: float) -> None:
         while self._out and self._out[0][0] <= now and self.master >= 0:
-            _, _, b = heapq.heappop(self._out)
+            due, _, b = heapq.heappop(self._out)
             try:
                 os.write(self.master, b)
             except BlockingIOError:
                 pass  # nobody reads the port: the bytes are lost, as on a real bus
+            self.timing.send_late_s.append(time.monotonic() - due)
 
     def _command(self, cmd: tuple[Any, ...]) -> None:
         op, args = cmd[0], cmd[1:]
@@ -129,6 +187,8 @@ class PtyServer:
             "clear_faults": lambda: self._clear_faults(),
             "model_timing": lambda: setattr(bus, "model_timing", bool(args[0])),
             "stats": lambda: self._stats(),
+            "timing": lambda: self.timing.summary(),
+            "reset_timing": lambda: setattr(self, "timing", ServerTiming()),
             "stop": lambda: setattr(self, "running", False),
         }
         if op not in table:
