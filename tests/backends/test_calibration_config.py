@@ -102,6 +102,13 @@ def test_config_rejects_unknown_and_bad_values(tmp_path: Path) -> None:
     bad.write_text(text.replace("bus_watchdog_ms = 100", "bus_watchdog_ms = 30"))
     with pytest.raises(ValueError, match="0.02"):
         DynamixelConfig.from_toml(bad)
+    bad.write_text(text.replace("max_lag_ms = 100", "max_lag_ms = -5"))
+    with pytest.raises(ValueError, match="max_lag_s"):
+        DynamixelConfig.from_toml(bad)
+    bad.write_text(text.replace("realtime_priority = 0", "realtime_priority = 120"))
+    with pytest.raises(ValueError, match=r"realtime_priority.*\[0, 99\]"):
+        DynamixelConfig.from_toml(bad)
+    assert DynamixelConfig.prototype().max_lag_s == 0.1
     with pytest.raises(ValueError, match="not found"):
         DynamixelConfig.from_toml(tmp_path / "missing.toml")
     with pytest.raises(ValueError, match="unknown config overrides"):

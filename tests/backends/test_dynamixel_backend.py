@@ -254,8 +254,8 @@ def test_host_stall_trips_the_watchdog_and_recovers(
 
 def test_prototype_rate_fits_a_57600_baud_bus(tmp_path: Path) -> None:
     """With serial transfer time modelled, the shipped 20 Hz loop keeps its schedule at 57600 baud and
-    a 50 Hz loop cannot (5 cycles x 18.9 ms + the health check exceed the 0.1 s step: slots are
-    skipped or start more than a period late)."""
+    a 50 Hz loop cannot (5 cycles x 18.9 ms + the health check exceed the 0.1 s step: cycles start
+    more than a period late)."""
     base = DynamixelConfig.prototype(
         homing="assume_home", latency_timer_ms=16.0, max_retries=5, bus_watchdog_s=0.3
     )  # the SDK's default 16 ms latency term: at 57600 baud a shorter one times replies out in flight
@@ -276,7 +276,7 @@ def test_prototype_rate_fits_a_57600_baud_bus(tmp_path: Path) -> None:
                         run_cycles = []
                         for _ in range(8):
                             _, info = be.step(np.array([0.0, 0.0, 0.2]))
-                            overruns[rate] += info["timing"]["overruns"] + info["timing"]["skipped"]
+                            overruns[rate] += info["timing"]["overruns"]
                             run_cycles.append(info["timing"]["read_latency_mean_s"])
                 cycle += run_cycles
                 break
@@ -368,21 +368,39 @@ def test_a_stall_longer_than_max_lag_restarts_the_schedule(
         assert info["timing"]["restarts"] == 0
 
 
-def test_slots_passed_in_a_slow_read_are_skipped(
+def test_a_slow_read_inside_a_step_is_caught_up(
     backend: DynamixelBackend, emulator: EmulatorProcess, tmp_path: Path
 ) -> None:
-    """A reply 60 ms late (3 periods at 50 Hz) inside a step: the slots that passed meanwhile are
-    skipped (no burst of commands), the step's last cycle still runs, the grid is kept."""
+    """A reply 60 ms late (3 periods at 50 Hz) inside a step: the step still runs (and logs) all five
+    cycles, the late ones at once, on the same grid; the next step is back on schedule."""
     backend.reset(X_START)
     backend.step(np.zeros(3))
     emulator.inject(Fault("delay", ids=(1,), delay_s=0.06, skip=1))
     _, info = backend.step(np.zeros(3))
-    assert info["timing"]["skipped"] >= 1 and info["timing"]["cycles"] == 5
+    assert info["timing"]["overruns"] >= 1 and info["timing"]["restarts"] == 0
     backend.step(np.zeros(3))
     backend.close()
     log = _cycle_rows(tmp_path / "log.csv")
-    step2 = log["step"] == 2
-    assert step2.sum() == 5 - info["timing"]["skipped"] and log["cycle"][step2][-1] == 4
+    assert [int(c) for c in log["cycle"][log["step"] == 2]] == [0, 1, 2, 3, 4]
     slots = log["t_cycle"] - log["lateness_s"]
-    ks = np.round((slots - slots[0]) / 0.02)
-    np.testing.assert_allclose(slots, slots[0] + 0.02 * ks, atol=3e-6)
+    np.testing.assert_allclose(np.diff(slots), 0.02, atol=3e-6)
+
+
+def test_realtime_priority_while_open(hw_config: DynamixelConfig, tmp_path: Path) -> None:
+    """``realtime_priority`` runs the process at SCHED_FIFO while the backend is open, then restores
+    the policy (here as root; without the privilege the backend refuses with a clear error)."""
+    import os
+
+    cfg = hw_config.replace(realtime_priority=3)
+    before = os.sched_getscheduler(0)
+    with EmulatorProcess(cfg) as emu:
+        try:
+            be = DynamixelBackend(cfg, port=emu.port)
+        except HardwareError as e:
+            assert "CAP_SYS_NICE" in str(e) and os.sched_getscheduler(0) == before
+            return
+        assert os.sched_getscheduler(0) == os.SCHED_FIFO and os.sched_getparam(0).sched_priority == 3
+        be.reset(X_START)
+        be.step(np.zeros(3))
+        be.close()
+    assert os.sched_getscheduler(0) == before

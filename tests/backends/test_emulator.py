@@ -23,8 +23,10 @@ STATE = ("Present_Load", "Present_Velocity", "Present_Position")
 
 @pytest.fixture
 def bus(emulator: EmulatorProcess, hw_config: DynamixelConfig) -> Iterator[MotorBus]:
-    # the SDK's default latency term: the emulator shares a possibly busy CPU
-    b = MotorBus(emulator.port, hw_config.baudrate, hw_config.ids, latency_ms=16.0)
+    # A long latency term (reply timeout 2 x 50 + 2 ms): the raw bus has no retries, and the emulator
+    # shares a virtual machine whose vCPUs are descheduled by the host for tens of ms at a time (an
+    # SDK-default 16 ms term, 34 ms timeout, timed out ~1 run in 10; a real bus has no such stalls).
+    b = MotorBus(emulator.port, hw_config.baudrate, hw_config.ids, latency_ms=50.0)
     b.open()
     for i in hw_config.ids:
         b.write("Return_Delay_Time", i, 0)
@@ -68,15 +70,17 @@ def test_sync_write_sync_read_and_motion(bus: MotorBus, emulator: EmulatorProces
         bus.write("Torque_Enable", i, 1)
     p0 = bus.sync_read(STATE).values
     bus.sync_write("Goal_Velocity", {1: 20, 2: -20, 3: 200})
+    t0 = time.perf_counter()
     time.sleep(0.5)
     res = bus.sync_read(STATE)
+    elapsed = time.perf_counter() - t0  # the sleep may overshoot by tens of ms on a busy machine
     assert all(e == 0 for e in res.errors.values())
     v = {i: res.values[i]["Present_Velocity"] for i in (1, 2, 3)}
     assert v[1] == pytest.approx(20, abs=1) and v[2] == pytest.approx(-20, abs=1)
     assert 150 < v[3] <= 200  # the gravity load lowers the boom motor's top speed
     moved = res.values[1]["Present_Position"] - p0[1]["Present_Position"]
     ticks_per_s = 20 * 0.229 / 60 * 4096
-    assert moved == pytest.approx(0.5 * ticks_per_s, rel=0.25)
+    assert moved == pytest.approx(elapsed * ticks_per_s, rel=0.2)  # less the velocity loop's lag
     # FAST_SYNC_READ (one packet for all motors) and BULK_READ give the same positions
     fast = sdk.GroupSyncRead(bus.port, bus.packet, 132, 4)
     bulk = sdk.GroupBulkRead(bus.port, bus.packet)

@@ -27,6 +27,7 @@ Safety, by structure:
 from __future__ import annotations
 
 import csv
+import os
 import time
 from pathlib import Path
 from typing import IO, Any
@@ -150,7 +151,9 @@ class DynamixelBackend(Backend):
         self._log: Any = None
         self.log_path = Path(log_path) if log_path is not None else None
         self.bus = MotorBus(cfg.port, cfg.baudrate, cfg.ids, cfg.latency_timer_ms)
+        self._saved_sched: tuple[int, int] | None = None
         try:
+            self._enter_realtime()
             if self.log_path is not None:
                 self.log_path.parent.mkdir(parents=True, exist_ok=True)
                 self._log_file = open(self.log_path, "w", newline="")  # noqa: SIM115 - closed in close()
@@ -513,8 +516,7 @@ class DynamixelBackend(Backend):
         Returns:
             The measured state (6,) after the last cycle and ``info`` with ``timing`` (period jitter,
             read/write latency, lateness, s; ``overruns``: cycles that started more than a period late;
-            ``restarts``: cycles later than ``config.max_lag_s``, after which the schedule restarted;
-            ``skipped``: slots of this step that had passed before they could start, not sent),
+            ``restarts``: cycles later than ``config.max_lag_s``, after which the schedule restarted),
             ``loads`` (3,) (fraction of stall torque),
             ``commanded_velocity`` (3,), ``retries``, ``events`` (e.g. ``watchdog``: a tripped Bus
             Watchdog was cleared and the motion restarted from rest), ``samples``.
@@ -543,14 +545,7 @@ class DynamixelBackend(Backend):
             events += self._after_stall()
         v0 = self._x[3:].copy() if self.config.integrate_from == "measured" else self._v_cmd.copy()
         stats = []
-        skipped = 0
         for c in range(self.cycles):
-            if c < self.cycles - 1 and time.perf_counter() > self._deadline + self.period:
-                # this slot and the next have passed (a stall): skip it rather than send a burst of
-                # commands; the step's last cycle always runs, so the step still ends on schedule
-                self._deadline += self.period
-                skipped += 1
-                continue
             v = v0 + u * (c + 0.5) * self.period
             stats.append(self._cycle(v, u, c))
         self._v_cmd = v0 + u * self.dt
@@ -574,7 +569,6 @@ class DynamixelBackend(Backend):
                 "cycles": self.cycles,
                 "overruns": int(sum(s["overrun"] for s in stats)),
                 "restarts": int(sum(s["restart"] for s in stats)),
-                "skipped": skipped,
             },
             "loads": self._loads.copy(),
             "commanded_velocity": np.clip(self._v_cmd, -self._vlim, self._vlim),
@@ -612,6 +606,29 @@ class DynamixelBackend(Backend):
             pass
         self._shutdown()
 
+    def _enter_realtime(self) -> None:
+        """Run this process at ``config.realtime_priority`` (SCHED_FIFO) while the backend is open."""
+        prio = self.config.realtime_priority
+        if prio == 0:
+            return
+        saved = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+        except PermissionError:
+            raise HardwareError(
+                f"realtime_priority {prio} needs root or CAP_SYS_NICE; set it to 0 to run without"
+            ) from None
+        self._saved_sched = saved
+
+    def _leave_realtime(self) -> None:
+        if self._saved_sched is not None:
+            policy, prio = self._saved_sched
+            try:
+                os.sched_setscheduler(0, policy, os.sched_param(prio))
+            except OSError:
+                pass
+            self._saved_sched = None
+
     def _shutdown(self) -> None:
         if self.bus.is_open:
             for i in self._ids:
@@ -636,6 +653,7 @@ class DynamixelBackend(Backend):
                 pass
             self._log_file = None
             self._log = None
+        self._leave_realtime()
         self._closed = True
 
     def close(self) -> None:

@@ -3,7 +3,8 @@
 The file the user edits (see ``xl430_prototype.toml`` next to this module)::
 
     [bus]      port, baudrate, latency_timer_ms, max_retries, bus_watchdog_ms, return_delay_us
-    [loop]     rate_hz, integrate_from ("command" | "reference" | "measured"), max_lag_ms
+    [loop]     rate_hz, integrate_from ("command" | "reference" | "measured"), max_lag_ms,
+               realtime_priority
     [joints.theta1] / [joints.theta2]   id, direction, zero_ticks, gear_ratio,
                                         velocity_limit (rad/s), accel_limit (rad/s^2),
                                         position_min, position_max (rad)
@@ -129,11 +130,13 @@ class DynamixelConfig:
             held inside the speed limits: anti-windup, for closed loops), ``reference`` (the unclamped
             integral of every input so far: an open-loop plan's own velocity profile; only the
             outgoing commands are clamped, as when the paper played its plans) or ``measured``.
-        max_lag_s: the loop keeps a fixed schedule (cycle k starts at t0 + k / rate_hz, no drift).
-            After a stall, slots of a step that have passed are skipped, but each step's last cycle
-            runs, so steps keep their schedule: a step late by up to this much is followed by the
-            next ones at once until the schedule is caught up (the step rate holds through short
-            stalls); a longer lag restarts the schedule from now (``info["timing"]["restarts"]``).
+        max_lag_s: the loop keeps a fixed schedule (cycle k starts at t0 + k / rate_hz, no drift). A
+            cycle late by up to this much is followed by the next ones at once until the schedule is
+            caught up, so the loop keeps its rate (and every sample) through short stalls; a longer
+            lag restarts the schedule from now (counted in ``info["timing"]["restarts"]``).
+        realtime_priority: 0 (off) or the SCHED_FIFO priority (1..99) the process runs at while the
+            backend is open (restored on close), as control loops on Linux do: the loop then no longer
+            waits behind other processes for the CPU. Needs root or CAP_SYS_NICE.
         homing: what to do when the boom's multi-turn position is unknown (``refuse``/``assume_home``).
         home_length: boom length assumed by ``assume_home``, m.
         model_number: expected Model Number (1060: XL430-W250).
@@ -150,6 +153,7 @@ class DynamixelConfig:
     return_delay_us: int = 0
     integrate_from: str = "command"
     max_lag_s: float = 0.1
+    realtime_priority: int = 0
     homing: str = "refuse"
     home_length: float = 0.2
     model_number: int = XL430_W250_MODEL_NUMBER
@@ -169,10 +173,7 @@ class DynamixelConfig:
             raise ValueError(f"motor ids must be 3 distinct integers in 0..252, got {ids}")
         for j in self.joints:
             _check_joint(j)
-        if not (np.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 1000.0):
-            raise ValueError(f"rate_hz must be in [1, 1000] Hz, got {self.rate_hz!r}")
-        if not (np.isfinite(self.max_lag_s) and 0.0 <= self.max_lag_s <= 1.0):
-            raise ValueError(f"max_lag_s must be in [0, 1] s, got {self.max_lag_s!r}")
+        self._check_loop()
         if not (0.0 <= self.latency_timer_ms <= 100.0):
             raise ValueError(f"latency_timer_ms must be in [0, 100], got {self.latency_timer_ms!r}")
         if int(self.max_retries) != self.max_retries or not 0 <= self.max_retries <= 100:
@@ -196,6 +197,15 @@ class DynamixelConfig:
             raise ValueError(f"homing must be one of {HOMING_MODES}, got {self.homing!r}")
         if self.protocol != 2.0:
             raise ValueError(f"only Dynamixel Protocol 2.0 is supported, got {self.protocol!r}")
+
+    def _check_loop(self) -> None:
+        if not (np.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 1000.0):
+            raise ValueError(f"rate_hz must be in [1, 1000] Hz, got {self.rate_hz!r}")
+        if not (np.isfinite(self.max_lag_s) and 0.0 <= self.max_lag_s <= 1.0):
+            raise ValueError(f"max_lag_s must be in [0, 1] s, got {self.max_lag_s!r}")
+        prio = self.realtime_priority
+        if int(prio) != prio or not 0 <= prio <= 99:
+            raise ValueError(f"realtime_priority must be an integer in [0, 99] (0 = off), got {prio!r}")
 
     @property
     def ids(self) -> tuple[int, ...]:
@@ -260,7 +270,7 @@ class DynamixelConfig:
             },
             "[bus]",
         )
-        _no_unknown(loop, {"rate_hz", "integrate_from", "max_lag_ms"}, "[loop]")
+        _no_unknown(loop, {"rate_hz", "integrate_from", "max_lag_ms", "realtime_priority"}, "[loop]")
         joints_d = data.get("joints", {})
         _no_unknown(joints_d, set(JOINT_NAMES), "[joints]")
         missing = [n for n in JOINT_NAMES if n not in joints_d]
@@ -279,6 +289,7 @@ class DynamixelConfig:
             "rate_hz": float(loop.get("rate_hz", 50.0)),
             "integrate_from": str(loop.get("integrate_from", "command")),
             "max_lag_s": float(loop.get("max_lag_ms", 100.0)) / 1000.0,
+            "realtime_priority": int(loop.get("realtime_priority", 0)),
             "homing": str(boom.pop("homing", "refuse")),
             "home_length": float(boom.pop("home_length", 0.2)),
             "joints": tuple(_joint_from_dict(n, joints_d[n], base_dir) for n in JOINT_NAMES),
