@@ -33,7 +33,8 @@ def test_plot_hardware_smoke(tmp_path: Path) -> None:
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     out = tmp_path / "fig.png"
-    assert mod.main([str(log), "--plan", str(plan), "--out", str(out)]) == 0
+    assert mod.main([str(log), "--plan", str(plan), "--out", str(out), "--timing"]) == 0
     assert out.stat().st_size > 10_000
+    assert (tmp_path / "fig_timing.png").stat().st_size > 10_000
     with pytest.raises(SystemExit):
         mod.main([])  # the log argument is required

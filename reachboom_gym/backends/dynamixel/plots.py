@@ -52,3 +52,53 @@ def plot_hardware(log_path: str | Path, out_png: str | Path, plan_path: str | Pa
     fig.suptitle("Hardware run: joints measured vs nominal (top), motor loads (bottom)")
     fig.tight_layout()
     return save_figure(fig, out_png)
+
+
+def plot_timing(
+    log_path: str | Path, out_png: str | Path, period: float | None = None, floor: np.ndarray | None = None
+) -> Path:
+    """Histograms of a backend log's loop timing: period jitter, lateness, read and write latency.
+
+    Args:
+        log_path: the backend's CSV log (control-loop cycles; reset cycles included).
+        out_png: output PNG path.
+        period: nominal loop period, s (default: the median cycle-start interval).
+        floor: optional jitter samples (s) of the bare deadline wait on the same machine
+            (``benchmarks.hardware.deadline_floor``-style), drawn over the loop's jitter.
+
+    Returns:
+        The PNG path.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    log = read_log(log_path)
+    starts = log["t_cycle"] if "t_cycle" in log else log["t"]
+    d = np.diff(starts)
+    nominal = period if period is not None else float(np.median(d))
+    series = {
+        "period jitter |dt - T| [ms]": np.abs(d - nominal) * 1e3,
+        "lateness after the slot [ms]": log["lateness_s"] * 1e3,
+        "sync read latency [ms]": log["read_s"] * 1e3,
+        "sync write latency [ms]": log["write_s"] * 1e3,
+    }
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6))
+    for ax, (label, x) in zip(axes, series.items(), strict=True):
+        hi = max(float(np.max(x)) if x.size else 1.0, 1e-3)
+        bins = np.logspace(-3, np.log10(hi * 1.01), 40)
+        ax.hist(np.maximum(x, 1e-3), bins=bins, color="C0", alpha=0.8, label="loop")
+        if floor is not None and label.startswith("period"):
+            fl = np.maximum(np.asarray(floor) * 1e3, 1e-3)
+            ax.hist(fl, bins=bins, histtype="step", color="C3", label="floor (no I/O)")
+            ax.legend(fontsize=8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        p50, p99 = np.percentile(x, [50, 99]) if x.size else (0.0, 0.0)
+        ax.set_title(f"{label}\np50 {p50:.3g}, p99 {p99:.3g}, max {hi:.3g}", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("cycles")
+    fig.suptitle(f"Loop timing, {starts.size} cycles, nominal period {nominal * 1e3:.3g} ms", fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, out_png)
