@@ -159,12 +159,13 @@ def _bench_mpc(steps: int, realtime: int = 0) -> dict[str, float]:
         wall = time.perf_counter() - t0
         env.close()
         s = summarize_log(Path(d) / "mpc.csv", period=0.01)
-        starts = read_log(Path(d) / "mpc.csv")["t_cycle"]
-        starts = starts[-n:]  # the steps' cycles (reset cycles come first)
+        log = read_log(Path(d) / "mpc.csv")
+        starts = log["t_cycle"][-n:]  # the steps' cycles (reset cycles come first)
+        first_slot = starts[0] - log["lateness_s"][-n:][0]
     return {
-        # steps per second between the first and the last step's cycle start (the loop's own rate),
-        # and the caller's view: steps / wall time of the episode
-        "rate_hz": (starts.size - 1) / (starts[-1] - starts[0]) if starts.size > 1 else 0.0,
+        # steps per second from the first step's slot to the last step's start (the loop's own rate;
+        # a late first step counts against it), and the caller's view: steps / wall time
+        "rate_hz": float((starts.size - 1) / (starts[-1] - first_slot)) if starts.size > 1 else 0.0,
         "wall_rate_hz": n / wall,
         "steps": float(n),
         "late_frac": s["late_2ms_frac"],
