@@ -404,3 +404,14 @@ def test_realtime_priority_while_open(hw_config: DynamixelConfig, tmp_path: Path
         be.step(np.zeros(3))
         be.close()
     assert os.sched_getscheduler(0) == before
+
+
+def test_deadline_floor_measures_the_bare_wait() -> None:
+    """The benchmark's floor: the backend's own deadline wait with no I/O (keys, units, sanity)."""
+    from reachboom_gym.benchmarks.hardware import deadline_floor
+
+    t0 = time.perf_counter()
+    f = deadline_floor(21, 0.005)
+    assert time.perf_counter() - t0 >= 0.1  # 20 periods of 5 ms were waited out
+    assert set(f) == {"jitter_p50_s", "jitter_p99_s", "jitter_max_s", "late_2ms_frac"}
+    assert 0.0 <= f["jitter_p50_s"] <= f["jitter_p99_s"] <= f["jitter_max_s"] and 0 <= f["late_2ms_frac"] <= 1
