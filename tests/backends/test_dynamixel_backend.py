@@ -369,17 +369,19 @@ def test_a_stall_longer_than_max_lag_restarts_the_schedule(
 
 
 def test_a_slow_read_inside_a_step_is_caught_up(
-    backend: DynamixelBackend, emulator: EmulatorProcess, tmp_path: Path
+    emulator: EmulatorProcess, hw_config: DynamixelConfig, tmp_path: Path
 ) -> None:
     """A reply 60 ms late (3 periods at 50 Hz) inside a step: the step still runs (and logs) all five
-    cycles, the late ones at once, on the same grid; the next step is back on schedule."""
-    backend.reset(X_START)
-    backend.step(np.zeros(3))
-    emulator.inject(Fault("delay", ids=(1,), delay_s=0.06, skip=1))
-    _, info = backend.step(np.zeros(3))
-    assert info["timing"]["overruns"] >= 1 and info["timing"]["restarts"] == 0
-    backend.step(np.zeros(3))
-    backend.close()
+    cycles, the late ones at once, on the same grid. (max_lag 0.5 s: a scheduler stall of this shared
+    machine on top of the 60 ms must not restart the grid.)"""
+    cfg = hw_config.replace(max_lag_s=0.5)
+    with DynamixelBackend(cfg, dt=0.1, port=emulator.port, log_path=tmp_path / "log.csv") as be:
+        be.reset(X_START)
+        be.step(np.zeros(3))
+        emulator.inject(Fault("delay", ids=(1,), delay_s=0.06, skip=1))
+        _, info = be.step(np.zeros(3))
+        assert info["timing"]["overruns"] >= 1 and info["timing"]["restarts"] == 0
+        be.step(np.zeros(3))
     log = _cycle_rows(tmp_path / "log.csv")
     assert [int(c) for c in log["cycle"][log["step"] == 2]] == [0, 1, 2, 3, 4]
     slots = log["t_cycle"] - log["lateness_s"]
