@@ -401,10 +401,12 @@ def test_realtime_priority_while_open(hw_config: DynamixelConfig, tmp_path: Path
         except HardwareError as e:
             assert "CAP_SYS_NICE" in str(e) and os.sched_getscheduler(0) == before
             return
-        assert os.sched_getscheduler(0) == os.SCHED_FIFO and os.sched_getparam(0).sched_priority == 3
-        be.reset(X_START)
-        be.step(np.zeros(3))
-        be.close()
+        try:
+            assert os.sched_getscheduler(0) == os.SCHED_FIFO and os.sched_getparam(0).sched_priority == 3
+            be.reset(X_START)
+            be.step(np.zeros(3))
+        finally:
+            be.close()
     assert os.sched_getscheduler(0) == before
 
 
