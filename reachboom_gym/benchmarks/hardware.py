@@ -211,7 +211,7 @@ def run(budget: str) -> list[Row]:
     rows.append(
         row(
             SUITE,
-            "  emulator's serve time per request (median)",
+            "emulator's serve time per request (median)",
             serve["serve_p50_s"] * 1e3,
             "ms",
             "",
@@ -247,7 +247,7 @@ def run(budget: str) -> list[Row]:
         rows.append(
             row(
                 SUITE,
-                f"  floor: the deadline wait alone (no I/O){tag}",
+                f"floor: the deadline wait alone (no I/O){tag}",
                 loop["floor_jitter_p99_s"] * 1e3,
                 "ms",
                 "",
@@ -296,7 +296,7 @@ def run(budget: str) -> list[Row]:
         rows.append(
             row(
                 SUITE,
-                f"  100 Hz MPC loop: cycles > 2 ms late{tag}",
+                f"100 Hz MPC loop: cycles > 2 ms late{tag}",
                 100.0 * mpc["late_frac"],
                 "%",
                 "<= 1 %",
