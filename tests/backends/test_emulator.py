@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
+from typing import Any
 
 import dynamixel_sdk as sdk
 import numpy as np
@@ -22,8 +23,10 @@ STATE = ("Present_Load", "Present_Velocity", "Present_Position")
 
 @pytest.fixture
 def bus(emulator: EmulatorProcess, hw_config: DynamixelConfig) -> Iterator[MotorBus]:
-    # the SDK's default latency term: the emulator shares a possibly busy CPU
-    b = MotorBus(emulator.port, hw_config.baudrate, hw_config.ids, latency_ms=16.0)
+    # A long latency term (reply timeout 2 x 50 + 2 ms): the raw bus has no retries, and the emulator
+    # shares a virtual machine whose vCPUs are descheduled by the host for tens of ms at a time (an
+    # SDK-default 16 ms term, 34 ms timeout, timed out ~1 run in 10; a real bus has no such stalls).
+    b = MotorBus(emulator.port, hw_config.baudrate, hw_config.ids, latency_ms=50.0)
     b.open()
     for i in hw_config.ids:
         b.write("Return_Delay_Time", i, 0)
@@ -67,15 +70,17 @@ def test_sync_write_sync_read_and_motion(bus: MotorBus, emulator: EmulatorProces
         bus.write("Torque_Enable", i, 1)
     p0 = bus.sync_read(STATE).values
     bus.sync_write("Goal_Velocity", {1: 20, 2: -20, 3: 200})
+    t0 = time.perf_counter()
     time.sleep(0.5)
     res = bus.sync_read(STATE)
+    elapsed = time.perf_counter() - t0  # the sleep may overshoot by tens of ms on a busy machine
     assert all(e == 0 for e in res.errors.values())
     v = {i: res.values[i]["Present_Velocity"] for i in (1, 2, 3)}
     assert v[1] == pytest.approx(20, abs=1) and v[2] == pytest.approx(-20, abs=1)
     assert 150 < v[3] <= 200  # the gravity load lowers the boom motor's top speed
     moved = res.values[1]["Present_Position"] - p0[1]["Present_Position"]
     ticks_per_s = 20 * 0.229 / 60 * 4096
-    assert moved == pytest.approx(0.5 * ticks_per_s, rel=0.25)
+    assert moved == pytest.approx(elapsed * ticks_per_s, rel=0.2)  # less the velocity loop's lag
     # FAST_SYNC_READ (one packet for all motors) and BULK_READ give the same positions
     fast = sdk.GroupSyncRead(bus.port, bus.packet, 132, 4)
     bulk = sdk.GroupBulkRead(bus.port, bus.packet)
@@ -108,7 +113,7 @@ def test_profile_acceleration_ramps_velocity(bus: MotorBus, emulator: EmulatorPr
 def test_present_load_shows_gravity(hw_config: DynamixelConfig) -> None:
     q = np.array([0.0, 0.6, 0.8])  # boom tilted: theta2 must hold the gravity moment
     with EmulatorProcess(hw_config, q0=q) as emu:
-        b = MotorBus(emu.port, 57600, hw_config.ids, 8.0)
+        b = MotorBus(emu.port, 57600, hw_config.ids, 50.0)  # no retries: see the bus fixture
         b.open()
         for i in (1, 2, 3):
             b.write("Operating_Mode", i, 1)
@@ -179,6 +184,47 @@ def test_reply_faults(bus: MotorBus, emulator: EmulatorProcess) -> None:
     assert time.perf_counter() - t0 >= 0.005
     s = emulator.stats()
     assert (s["dropped"], s["corrupted"], s["delayed"]) == (1, 1, 1)
+
+
+def test_late_reply_of_an_earlier_read_is_not_misparsed(
+    emulator: EmulatorProcess, hw_config: DynamixelConfig
+) -> None:
+    """A READ times out and its reply arrives late, during the next READ of another length. The SDK's
+    ``readTxRx`` takes that packet (right ID) and slices its bytes as the answer -- here the low byte of
+    Present Position read as Return Delay Time. ``MotorBus.read`` drops it by its declared length and
+    returns the real answer."""
+    from reachboom_gym.backends.dynamixel.control_table import register
+
+    b = MotorBus(emulator.port, hw_config.baudrate, hw_config.ids, latency_ms=2.0)
+    b.open()
+    try:
+        b.write("Return_Delay_Time", 1, 0)
+        low_byte = emulator.register(1, "Present_Position") & 0xFF
+        assert low_byte != 0  # theta1 at 1556 ticks: 0x14
+
+        def after_a_late_reply(read: Any) -> Any:
+            # the position reply comes 0.1 s late: after the 6 ms timeout and the next request
+            emulator.inject(Fault("delay", ids=(1,), delay_s=0.1))
+            b.port.latency_ms = 2.0
+            with pytest.raises(BusError) as e:
+                b.read("Present_Position", 1)
+            assert e.value.kind == "timeout"
+            b.port.latency_ms = 150.0  # the next request waits long enough to see the late packet
+            return read()
+
+        addr, _ = register("Return_Delay_Time")
+        value, result, _ = after_a_late_reply(lambda: b.packet.read1ByteTxRx(b.port, 1, addr))
+        assert result == sdk.COMM_SUCCESS and value == low_byte  # the SDK's misparse, reproduced
+        b.recover()
+        time.sleep(0.15)  # let the real reply of that read drain
+        stale = b.stale_replies
+        assert after_a_late_reply(lambda: b.read("Return_Delay_Time", 1)) == 0
+        assert b.stale_replies == stale + 1
+        # a write's status (no data) is not taken from a late read reply either
+        after_a_late_reply(lambda: b.write("LED", 1, 1))
+        assert b.stale_replies == stale + 2 and emulator.register(1, "LED") == 1
+    finally:
+        b.close()
 
 
 def test_corrupted_instruction_gets_a_crc_error_status(emulator: EmulatorProcess) -> None:
