@@ -1,6 +1,9 @@
 """Speed and memory targets of the project: prints a table and writes JSON.
 
 Usage: ``python scripts/benchmark.py [--budget small|full] [--suites model,env,...] [--out FILE]``.
+At the full budget (without ``--md``) the suites run replace their rows in ``docs/results/benchmark.json``
+and the table ``docs/results/benchmark.md`` is written from all stored suites, each with its run time
+and load average, so one suite can be re-measured without re-running the others.
 Each suite is a module in ``reachboom_gym.benchmarks``; ratios are measured side by side in one run.
 """
 
@@ -12,17 +15,29 @@ import os
 import platform
 import sys
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 
 from reachboom_gym.benchmarks import load_suite, suite_names
 
 
 def markdown_table(rows: list[dict], meta: dict) -> str:
-    """The benchmark rows as a markdown table (for README.md via scripts/update_readme.py)."""
+    """The benchmark rows as a markdown table (for README.md via scripts/update_readme.py).
+
+    ``meta["suites"]`` (optional): suite -> {"when": ISO time, "load": 1-min load average at its start}.
+    """
     lines = [
         f"Measured by `python scripts/benchmark.py` (budget {meta['budget']}, Python {meta['python']}, "
         f"{meta['machine']}, {os.cpu_count()} cores).",
         "",
+    ]
+    suites = meta.get("suites") or {}
+    if suites:
+        when = ", ".join(
+            f"{name} {info['when']} (load {info['load']:.1f})" for name, info in sorted(suites.items())
+        )
+        lines += [f"When each suite ran (UTC) and the 1-minute load average as it started: {when}.", ""]
+    lines += [
         "| suite | benchmark | value | unit | target | ok |",
         "|---|---|---:|---|---|---|",
     ]
@@ -32,6 +47,22 @@ def markdown_table(rows: list[dict], meta: dict) -> str:
             f"| {r['suite']} | {r['name']} | {r['value']:.4g} | {r['unit']} | {r['target']} | {ok} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def merge_results(store: Path, rows: list[dict], suites: dict[str, dict]) -> tuple[list[dict], dict]:
+    """Replace the rows of the suites just run in the results store ``store`` (JSON), keep the others.
+
+    Returns all rows (in :func:`suite_names` order) and the per-suite run facts; writes ``store``.
+    """
+    old: dict = json.loads(store.read_text()) if store.exists() else {"rows": [], "suites": {}}
+    kept = [r for r in old.get("rows", []) if r["suite"] not in suites and r["suite"] in suite_names()]
+    order = {name: i for i, name in enumerate(suite_names())}
+    merged = sorted(kept + rows, key=lambda r: order.get(r["suite"], len(order)))  # stable within a suite
+    facts = {k: v for k, v in old.get("suites", {}).items() if k in order}
+    facts.update(suites)
+    store.parent.mkdir(parents=True, exist_ok=True)
+    store.write_text(json.dumps({"rows": merged, "suites": facts}, indent=2) + "\n")
+    return merged, facts
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -51,10 +82,15 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         ap.error(f"unknown suites {unknown}; accepted: {suite_names()}")
     rows = []
+    ran: dict[str, dict] = {}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     print(f"{'suite':<10} {'benchmark':<58} {'value':>12} {'unit':<8} {'target':<14} ok")
     for name in names:
         t0 = time.perf_counter()
+        ran[name] = {
+            "when": datetime.now(UTC).strftime("%Y-%m-%d %H:%M"),
+            "load": os.getloadavg()[0],
+        }
         for r in load_suite(name)(args.budget):
             rows.append(r)
             ok = {True: "yes", False: "NO", None: "-"}[r["ok"]]
@@ -67,8 +103,11 @@ def main(argv: list[str] | None = None) -> int:
     args.out.write_text(json.dumps({**meta, "rows": rows}, indent=2))
     md = args.md or (Path("docs/results/benchmark.md") if args.budget == "full" else None)
     if md is not None:
+        table_rows, facts = rows, ran
+        if args.md is None:  # the README's table: this run's suites replace theirs, the rest are kept
+            table_rows, facts = merge_results(md.with_suffix(".json"), rows, ran)
         md.parent.mkdir(parents=True, exist_ok=True)
-        md.write_text(markdown_table(rows, meta))
+        md.write_text(markdown_table(table_rows, {**meta, "suites": facts}))
         print(f"wrote {md}")
     print(f"wrote {args.out}")
     return 0
