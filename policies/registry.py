@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from policies.estimation import EstimatingPolicy
 from policies.mpc import MPCPolicy
 from policies.open_loop import OpenLoopPolicy
 from policies.pd import PDPolicy
@@ -21,6 +22,13 @@ _REGISTRY: dict[str, PolicyFactory] = {
     "mpc": MPCPolicy.from_env,
     "mpc_speed_limited": lambda env, **kw: MPCPolicy.from_env(env, speed_limits=True, **kw),
     "mpc_offset_free": lambda env, **kw: MPCPolicy.from_env(env, disturbance_gain=0.3, **kw),
+    # SCP-MPC planning from a Kalman filter's estimate, offset-free (input disturbance estimated and
+    # compensated; policies.estimation)
+    "mpc_robust": lambda env, **kw: EstimatingPolicy.from_env(env, MPCPolicy.from_env(env, **kw)),
+    # the same filter without the disturbance compensation (state estimation only)
+    "mpc_kf": lambda env, **kw: EstimatingPolicy.from_env(
+        env, MPCPolicy.from_env(env, **kw), compensate=False
+    ),
 }
 
 

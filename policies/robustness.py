@@ -44,21 +44,45 @@ import numpy as np
 from policies.base import FloatArray
 from policies.evaluation import EpisodeRecord, random_suite, run_episode, summarize
 from policies.sweep import run_sweep
+from reachboom_gym.config import split_observation
 from reachboom_gym.plotting import save_figure
 
-#: The default study's policies: open-loop SCP, SCP-MPC (plain and with the joint-speed limits), PD
-#: (the paper's, unsaturated) and PD saturated at the actuator limits.
-DEFAULT_POLICIES = ("scp", "mpc", "mpc_speed_limited", "mpc_offset_free", "pd", "pd_saturated")
+#: The default study's policies: open-loop SCP, SCP-MPC (plain, with the joint-speed limits, with the
+#: velocity-innovation offset-free option, behind the Kalman filter alone and behind the filter with
+#: the estimated disturbance compensated: ``mpc_robust``), PD (the paper's, unsaturated) and PD
+#: saturated at the actuator limits, and the shipped learned policies (the MPC distilled into a network,
+#: and PPO).
+DEFAULT_POLICIES = (
+    "scp",
+    "mpc",
+    "mpc_speed_limited",
+    "mpc_offset_free",
+    "mpc_kf",
+    "mpc_robust",
+    "pd",
+    "pd_saturated",
+    "learned:distilled_mpc",
+    "learned:ppo",
+)
+#: The policies run on the breaking-point (stress) grid: the SCP-MPC variants the target is about.
+DEFAULT_STRESS_POLICIES = ("mpc", "mpc_offset_free", "mpc_kf", "mpc_robust")
 #: The env of the study (the accel model; gravity only matters to the torque-plant perturbations, and
 #: ReachBot is a Mars-cave robot: on Earth the XL430s cannot hold much of the goal region).
 DEFAULT_ENV_KWARGS: dict[str, Any] = {"gravity": "mars"}
 
 
 def default_grid() -> dict[str, tuple[float, ...]]:
-    """Every registered perturbation at its three default levels (see the catalogue)."""
+    """Every registered perturbation at its three default (envelope) levels (see the catalogue)."""
     from reachboom_gym.perturbations import PERTURBATIONS
 
     return {name: p.levels for name, p in PERTURBATIONS.items()}
+
+
+def stress_grid() -> dict[str, tuple[float, ...]]:
+    """Every registered perturbation at its breaking-point levels beyond the envelope."""
+    from reachboom_gym.perturbations import PERTURBATIONS
+
+    return {name: p.stress_levels for name, p in PERTURBATIONS.items() if p.stress_levels}
 
 
 @dataclass(frozen=True)
@@ -68,6 +92,8 @@ class StudyConfig:
     Attributes:
         policies: policy specs (registered names or ``learned:PATH``).
         grid: perturbation name -> levels (a nominal level-0 cell per policy is always added).
+        stress_grid: perturbation name -> breaking-point levels, run for ``stress_policies`` only.
+        stress_policies: policy specs of the stress grid.
         goals: size of the seeded goal suite (reset seeds goal_seed .. goal_seed + goals - 1).
         goal_seed: first reset seed.
         perturbation_seed: base seed of the perturbations' random parts.
@@ -78,6 +104,8 @@ class StudyConfig:
 
     policies: tuple[str, ...] = DEFAULT_POLICIES
     grid: Mapping[str, tuple[float, ...]] = field(default_factory=default_grid)
+    stress_grid: Mapping[str, tuple[float, ...]] = field(default_factory=stress_grid)
+    stress_policies: tuple[str, ...] = DEFAULT_STRESS_POLICIES
     goals: int = 20
     goal_seed: int = 0
     perturbation_seed: int = 0
@@ -94,13 +122,19 @@ class StudyConfig:
             raise ValueError(f"goals must be an integer >= 1, got {self.goals!r}")
         if not (0.0 < self.cvar_alpha <= 1.0):
             raise ValueError(f"cvar_alpha must be in (0, 1], got {self.cvar_alpha!r}")
-        for name, levels in self.grid.items():
-            p = get_perturbation(name)
-            for lv in levels:
-                p.check_level(lv)
+        for grid in (self.grid, self.stress_grid):
+            for name, levels in grid.items():
+                p = get_perturbation(name)
+                for lv in levels:
+                    p.check_level(lv)
+        for name, levels in self.stress_grid.items():
+            both = sorted(set(map(float, levels)) & set(map(float, self.grid.get(name, ()))))
+            if both:
+                raise ValueError(f"{name} levels {both} are in both the grid and the stress grid")
 
     def cells(self) -> list[dict[str, Any]]:
-        """The sweep's cells: for each policy, the nominal cell then every (perturbation, level)."""
+        """The sweep's cells: for each policy, the nominal cell then every (perturbation, level) of the
+        grid (``"grid": "default"``); then the stress grid's for each stress policy (``"stress"``)."""
         common = {
             "goals": int(self.goals),
             "goal_seed": int(self.goal_seed),
@@ -111,11 +145,18 @@ class StudyConfig:
         }
         out = []
         for pol in self.policies:
-            out.append({"policy": pol, "perturbation": "nominal", "level": 0.0, **common})
+            out.append({"policy": pol, "perturbation": "nominal", "level": 0.0, "grid": "default", **common})
             for name, levels in self.grid.items():
                 for lv in levels:
                     if float(lv) != 0.0:
-                        out.append({"policy": pol, "perturbation": name, "level": float(lv), **common})
+                        cell = {"policy": pol, "perturbation": name, "level": float(lv), "grid": "default"}
+                        out.append({**cell, **common})
+        for pol in self.stress_policies:
+            for name, levels in self.stress_grid.items():
+                for lv in levels:
+                    if float(lv) != 0.0:
+                        cell = {"policy": pol, "perturbation": name, "level": float(lv), "grid": "stress"}
+                        out.append({**cell, **common})
         return out
 
 
@@ -157,18 +198,50 @@ class TrueStateRecorder(gym.Wrapper[Any, Any, Any, Any]):
         super().__init__(env)
         self.states: list[FloatArray] = []
         self.violation_steps = 0
+        self.goal_q: FloatArray = np.zeros(3)
+        self.pushes: list[tuple[int, FloatArray]] = []
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, Any]:
         out = self.env.reset(seed=seed, options=options)
         self.states = [np.asarray(self.env.unwrapped.state, dtype=np.float64)]  # type: ignore[attr-defined]
         self.violation_steps = 0
+        self.goal_q = np.asarray(split_observation(np.asarray(out[0], dtype=float))["q_goal"], dtype=float)
+        self.pushes = []
         return out
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
         out = self.env.step(action)
         self.states.append(np.asarray(self.env.unwrapped.state, dtype=np.float64))  # type: ignore[attr-defined]
         self.violation_steps += bool(out[4].get("violation", False))
+        if "push" in (out[4].get("backend") or {}):
+            self.pushes.append((len(self.states) - 1, self.states[-1].copy()))
         return out
+
+
+def episode_bounds(env: TrueStateRecorder, perturbation: str) -> dict[str, Any]:
+    """The physical bound of the episode just run (:mod:`reachboom_gym.perturbations.bounds`).
+
+    Returns ``{"recoverable": bool | None, ...details}``: None where no bound applies (the perturbation
+    or the episode gives none), False where no admissible input could have succeeded: after a push, a
+    joint had to leave its range or the bang-bang return to the goal at rest needed longer than the
+    episode had left; on a torque plant, the goal's gravity load exceeds the torque limits.
+    """
+    from reachboom_gym.perturbations.backends import ComputedTorqueBackend
+    from reachboom_gym.perturbations.bounds import holdable, push_bounds
+
+    base = env.unwrapped
+    cfg = base.config  # type: ignore[attr-defined]
+    if perturbation == "push" and env.pushes:
+        k, x = env.pushes[0]
+        b = push_bounds(x, env.goal_q, (cfg.max_episode_steps - k) * cfg.dt, cfg.params, cfg.u_max_array)
+        return {"recoverable": not (b["unavoidable_exit"] or b["too_late"]), **b}
+    plant = getattr(base, "backend", None)
+    while plant is not None and not isinstance(plant, ComputedTorqueBackend):
+        plant = getattr(plant, "inner", None)
+    if plant is not None:
+        ok = holdable(env.goal_q, plant.plant_params, plant.torque_max)
+        return {"recoverable": ok, "goal_holdable": ok}
+    return {"recoverable": None}
 
 
 def violation_kinds(states: Any, params: Any, violation_steps: int = 0) -> dict[str, Any]:
@@ -212,6 +285,15 @@ def cell_metrics(
         m["range_violation_episodes"] = int(sum(k["left_range"] for k in kinds))
         m["speed_violation_episodes"] = int(sum(k["over_speed"] for k in kinds))
         m["peak_speed_ratio"] = float(max(k["peak_speed_ratio"] for k in kinds))
+        judged = [k for k in kinds if k.get("recoverable") is not None]
+        if judged:
+            # episodes no admissible input could have won (policies.robustness.episode_bounds)
+            m["unrecoverable_episodes"] = int(sum(not k["recoverable"] for k in judged))
+            m["unavoidable_exit_episodes"] = int(sum(bool(k.get("unavoidable_exit")) for k in judged))
+            m["too_late_episodes"] = int(sum(bool(k.get("too_late")) for k in judged))
+            m["unholdable_goal_episodes"] = int(sum(k.get("goal_holdable") is False for k in judged))
+            ok = [r.success for r, k in zip(records, kinds, strict=True) if k.get("recoverable") is not False]
+            m["success_rate_recoverable"] = float(np.mean(ok)) if ok else float("nan")
     m["failure_rate"] = float(np.mean(bad))
     m["limit_violation_episodes"] = int(sum(r.limit_violations > 0 for r in records))
     m["cvar_alpha"] = alpha
@@ -244,7 +326,12 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
         records, kinds = [], []
         for ep in random_suite(int(cell["goals"]), int(cell["goal_seed"])):
             rec = run_episode(env, policy, ep, str(cell["policy"]))
-            kinds.append(violation_kinds(env.states, params, env.violation_steps))
+            kinds.append(
+                {
+                    **violation_kinds(env.states, params, env.violation_steps),
+                    **episode_bounds(env, str(cell["perturbation"])),
+                }
+            )
             records.append(rec)
     finally:
         env.close()
@@ -271,19 +358,25 @@ class StudyResult:
                 return r
         raise KeyError((policy, perturbation, level))
 
-    def breakdowns(self, policy: str = "mpc", min_success: float = 0.95) -> list[dict[str, Any]]:
-        """Cells where ``policy`` misses ``min_success`` or has any actuator-limit violation."""
+    def breakdowns(
+        self, policy: str = "mpc", min_success: float = 0.95, grid: str = "default"
+    ) -> list[dict[str, Any]]:
+        """Cells of ``grid`` where ``policy`` misses ``min_success`` or has any actuator-limit violation."""
         return [
             r
             for r in self.rows
-            if r["policy"] == policy and (r["success_rate"] < min_success or r["limit_violation_steps"] > 0)
+            if r["policy"] == policy
+            and r.get("grid", "default") == grid
+            and (r["success_rate"] < min_success or r["limit_violation_steps"] > 0)
         ]
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: the config and every cell's metrics."""
         cfg = asdict(self.config)
         cfg["grid"] = {k: list(v) for k, v in self.config.grid.items()}
+        cfg["stress_grid"] = {k: list(v) for k, v in self.config.stress_grid.items()}
         cfg["policies"] = list(self.config.policies)
+        cfg["stress_policies"] = list(self.config.stress_policies)
         return {"config": cfg, "cells": self.rows}
 
     def write(
@@ -319,8 +412,10 @@ def rows_from_records(records: Sequence[Mapping[str, Any]]) -> list[dict[str, An
                 "policy": c["policy"],
                 "perturbation": c["perturbation"],
                 "level": float(c["level"]),
+                "grid": c.get("grid", "default"),
                 **rec["result"]["metrics"],
                 "elapsed_s": rec.get("elapsed_s"),
+                "finished": rec.get("finished"),
             }
         )
     return rows
@@ -358,28 +453,34 @@ def run_study(
 
 
 # --------------------------------------------------------------------------------------------- report
-def _levels_of(study: StudyResult, name: str) -> list[float]:
-    return sorted({r["level"] for r in study.rows if r["perturbation"] == name})
+def _in(r: Mapping[str, Any], grid: str | None) -> bool:
+    return grid is None or r.get("grid", "default") == grid
 
 
-def _perturbations_of(study: StudyResult) -> list[str]:
+def _levels_of(study: StudyResult, name: str, grid: str | None = "default") -> list[float]:
+    return sorted({r["level"] for r in study.rows if r["perturbation"] == name and _in(r, grid)})
+
+
+def _perturbations_of(study: StudyResult, grid: str | None = "default") -> list[str]:
     names: list[str] = []
     for r in study.rows:
-        if r["perturbation"] != "nominal" and r["perturbation"] not in names:
+        if r["perturbation"] != "nominal" and r["perturbation"] not in names and _in(r, grid):
             names.append(r["perturbation"])
     return names
 
 
-def _policies_of(study: StudyResult) -> list[str]:
+def _policies_of(study: StudyResult, grid: str | None = "default") -> list[str]:
     names: list[str] = []
     for r in study.rows:
-        if r["policy"] not in names:
+        if r["policy"] not in names and _in(r, grid):
             names.append(r["policy"])
     return names
 
 
-def _series(study: StudyResult, policy: str, name: str, key: str) -> tuple[list[float], list[float]]:
-    """(levels incl. 0 from the nominal cell, values) of one metric."""
+def _series(
+    study: StudyResult, policy: str, name: str, key: str, grid: str | None = "default"
+) -> tuple[list[float], list[float]]:
+    """(levels incl. 0 from the nominal cell, values) of one metric (``grid`` None: both grids)."""
     xs, ys = [], []
     try:
         nom = study.row(policy, "nominal", 0.0)
@@ -387,7 +488,7 @@ def _series(study: StudyResult, policy: str, name: str, key: str) -> tuple[list[
         ys.append(float(nom.get(key, math.nan)))
     except KeyError:
         pass
-    for lv in _levels_of(study, name):
+    for lv in _levels_of(study, name, grid):
         try:
             r = study.row(policy, name, lv)
         except KeyError:
@@ -458,7 +559,53 @@ def plot_study(study: StudyResult, fig_dir: str | Path) -> list[Path]:
         )
         fig.tight_layout(rect=(0, 0.06, 1, 0.95))
         out.append(save_figure(fig, fig_dir / f"robustness_{tag}.png"))
-    return out
+    bp = plot_breaking_points(study, fig_dir)
+    return out + ([bp] if bp is not None else [])
+
+
+def plot_breaking_points(study: StudyResult, fig_dir: str | Path) -> Path | None:
+    """``robustness_breaking_points.png``: success vs level over envelope and stress levels, per
+    perturbation, for the stress policies; the envelope's end is a dashed line (None: no stress cells)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    perts, pols = _perturbations_of(study, "stress"), _policies_of(study, "stress")
+    if not perts:
+        return None
+    ncol = min(4, len(perts))
+    nrow = math.ceil(len(perts) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.4 * ncol, 2.6 * nrow + 0.6), squeeze=False)
+    for ax, name in zip(axes.flat, perts, strict=False):
+        for i, pol in enumerate(pols):
+            xs, ys = _series(study, pol, name, "success_rate", grid=None)
+            ax.plot(xs, ys, marker="osD^v*"[i % 6], ms=4, lw=1.2, label=pol, color=f"C{i}", alpha=0.85)
+        env_levels = _levels_of(study, name, "default")
+        if env_levels:
+            ax.axvline(env_levels[-1], color="k", ls="--", lw=0.8)
+        ax.axhline(0.95, color="grey", ls=":", lw=0.8)
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("level (dashed: end of the envelope)", fontsize=7)
+        ax.set_ylim(-0.05, 1.05)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(perts) :]:
+        ax.axis("off")
+    axes[0, 0].set_ylabel("success rate", fontsize=8)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(pols), fontsize=8, frameon=False)
+    fig.suptitle("Breaking points: success over the envelope and the stress levels", fontsize=10)
+    fig.tight_layout(rect=(0, 0.06, 1, 0.95))
+    return save_figure(fig, Path(fig_dir) / "robustness_breaking_points.png")
+
+
+def _wall_span(study: StudyResult, grid: str) -> float | None:
+    """Seconds from the first start to the last finish of ``grid``'s cells (None without timestamps)."""
+    rows = [r for r in study.rows if _in(r, grid) and r.get("finished") is not None and r.get("elapsed_s")]
+    if not rows:
+        return None
+    return max(r["finished"] for r in rows) - min(r["finished"] - r["elapsed_s"] for r in rows)
 
 
 def _fmt_level(lv: float) -> str:
@@ -492,6 +639,11 @@ def _md_header(study: StudyResult, wall_time_s: float | None) -> list[str]:
             f"cells' own run times: {cell_s:.0f} s.",
             "",
         ]
+    for grid, what in (("default", "default grid (the envelope)"), ("stress", "stress grid")):
+        span = _wall_span(study, grid)
+        n = sum(1 for r in study.rows if _in(r, grid))
+        if span is not None and n:
+            lines += [f"The {what}: {n} cells, first start to last finish {span:.0f} s of wall time.", ""]
     lines += ["## Perturbations", "", "| name | what | level means |", "|---|---|---|"]
     for name in _perturbations_of(study):
         p = PERTURBATIONS.get(name)
@@ -500,8 +652,9 @@ def _md_header(study: StudyResult, wall_time_s: float | None) -> list[str]:
     return lines
 
 
-def _cells_of(study: StudyResult) -> list[tuple[str, float]]:
-    return [("nominal", 0.0)] + [(n, lv) for n in _perturbations_of(study) for lv in _levels_of(study, n)]
+def _cells_of(study: StudyResult, grid: str = "default") -> list[tuple[str, float]]:
+    head = [("nominal", 0.0)] if grid == "default" else []
+    return head + [(n, lv) for n in _perturbations_of(study, grid) for lv in _levels_of(study, n, grid)]
 
 
 def _success_cell(study: StudyResult, pol: str, name: str, lv: float) -> str:
@@ -510,12 +663,21 @@ def _success_cell(study: StudyResult, pol: str, name: str, lv: float) -> str:
     except KeyError:
         return "–"
     v = f"{r['success_rate']:.0%}"
-    return v + (f" [{r['limit_violation_episodes']}]" if r["limit_violation_episodes"] else "")
+    v += f" [{r['limit_violation_episodes']}]" if r["limit_violation_episodes"] else ""
+    return v + (f" ({r['unrecoverable_episodes']}u)" if r.get("unrecoverable_episodes") else "")
+
+
+_LEGEND = (
+    "Brackets: episodes with a requested action beyond the actuator limit, when nonzero. (Nu): N episodes "
+    "no admissible input could have won (`episode_bounds`: after a push a joint had to leave its range or "
+    "could not be back at rest in time; on the torque plant the goal's gravity load exceeds the XL430 "
+    "stall torque)."
+)
 
 
 def _md_success(study: StudyResult) -> list[str]:
     pols = _policies_of(study)
-    lines = ["", "## Success rate (limit-violation episodes in brackets when nonzero)", ""]
+    lines = ["", "## Success rate over the envelope (the default grid)", "", _LEGEND, ""]
     lines.append("| perturbation | level | " + " | ".join(pols) + " |")
     lines.append("|---|---|" + "---|" * len(pols))
     for name, lv in _cells_of(study):
@@ -524,21 +686,115 @@ def _md_success(study: StudyResult) -> list[str]:
     return lines
 
 
+def _mpc_policies(study: StudyResult, grid: str | None = "default") -> list[str]:
+    return [p for p in _policies_of(study, grid) if p.startswith("mpc")]
+
+
+def _md_target(study: StudyResult) -> list[str]:
+    lines = [
+        "",
+        "## Target: SCP-MPC >= 95 % success, zero actuator-limit violations, at every envelope level",
+        "",
+        "Cells meeting it out of all envelope cells (nominal included), counting every episode, and "
+        "counting only the episodes some admissible input could have won:",
+        "",
+        "| policy | cells meeting it | ... on the winnable episodes "
+        "| cells below (success; success on winnable) |",
+        "|---|---|---|---|",
+    ]
+    for pol in _mpc_policies(study):
+        rows = [r for r in study.rows if r["policy"] == pol and _in(r, "default")]
+        ok = [r for r in rows if r["success_rate"] >= 0.95 and r["limit_violation_steps"] == 0]
+        rec = [
+            r
+            for r in rows
+            if r.get("success_rate_recoverable", r["success_rate"]) >= 0.95
+            and r["limit_violation_steps"] == 0
+        ]
+        below = [
+            f"{r['perturbation']} {_fmt_level(r['level'])} ({r['success_rate']:.0%}; "
+            f"{r.get('success_rate_recoverable', r['success_rate']):.0%})"
+            for r in rows
+            if r not in ok
+        ]
+        lines.append(
+            f"| {pol} | {len(ok)} / {len(rows)} | {len(rec)} / {len(rows)} | {', '.join(below) or '–'} |"
+        )
+    return lines
+
+
+def _breakdown_line(r: Mapping[str, Any]) -> str:
+    line = (
+        f"- `{r['perturbation']}` level {_fmt_level(r['level'])}: success {r['success_rate']:.0%}, "
+        f"limit-violation steps {r['limit_violation_steps']}, left the range in "
+        f"{r.get('range_violation_episodes', '–')} episodes, mean final error {r['final_error_mean']:.3f} m, "
+        f"CVaR {r['cvar_final_error']:.3f} m"
+    )
+    if r.get("unrecoverable_episodes"):
+        why = []
+        if r.get("unavoidable_exit_episodes"):
+            why.append(f"{r['unavoidable_exit_episodes']} had to leave the joint range after the push")
+        if r.get("too_late_episodes"):
+            why.append(f"{r['too_late_episodes']} could not be back at rest at the goal in time")
+        if r.get("unholdable_goal_episodes"):
+            why.append(f"{r['unholdable_goal_episodes']} goals cannot be held against gravity")
+        line += (
+            f"; {r['unrecoverable_episodes']} episodes physically unwinnable ({', '.join(why)}), success on "
+            f"the rest {r['success_rate_recoverable']:.0%}"
+        )
+    return line
+
+
 def _md_breakdowns(study: StudyResult) -> list[str]:
     lines: list[str] = []
-    for pol in [p for p in ("mpc", "mpc_speed_limited", "mpc_offset_free") if p in _policies_of(study)]:
+    for pol in _mpc_policies(study):
         broken = study.breakdowns(pol)
-        lines += ["", f"## Where `{pol}` breaks (success < 95 % or any actuator-limit violation)", ""]
+        lines += ["", f"### Where `{pol}` breaks in the envelope (success < 95 % or a limit violation)", ""]
         if not broken:
             lines.append(
                 f"Nowhere in this grid: `{pol}` has >= 95 % success and no limit violation in every cell."
             )
-        for r in broken:
-            lines.append(
-                f"- `{r['perturbation']}` level {_fmt_level(r['level'])}: success {r['success_rate']:.0%}, "
-                f"limit-violation steps {r['limit_violation_steps']}, mean final error "
-                f"{r['final_error_mean']:.3f} m, CVaR {r['cvar_final_error']:.3f} m"
-            )
+        lines += [_breakdown_line(r) for r in broken]
+    return lines
+
+
+def _md_stress(study: StudyResult) -> list[str]:
+    from reachboom_gym.perturbations import PERTURBATIONS
+
+    perts = _perturbations_of(study, "stress")
+    if not perts:
+        return []
+    pols = _policies_of(study, "stress")
+    lines = [
+        "",
+        "## Breaking points: the stress grid beyond the envelope",
+        "",
+        "Run for the SCP-MPC variants; the envelope's last level is repeated for reference "
+        "(marked *envelope*). " + _LEGEND,
+        "",
+        "| perturbation | level | " + " | ".join(pols) + " |",
+        "|---|---|" + "---|" * len(pols),
+    ]
+    for name in perts:
+        env_levels = _levels_of(study, name, "default")
+        if env_levels:
+            lv = env_levels[-1]
+            vals = [_success_cell(study, pol, name, lv) for pol in pols]
+            lines.append(f"| {name} | {_fmt_level(lv)} *envelope* | " + " | ".join(vals) + " |")
+        for lv in _levels_of(study, name, "stress"):
+            vals = [_success_cell(study, pol, name, lv) for pol in pols]
+            lines.append(f"| {name} | {_fmt_level(lv)} | " + " | ".join(vals) + " |")
+    lines += ["", "Where each envelope ends, and why:", ""]
+    for name in perts:
+        p = PERTURBATIONS.get(name)
+        if p is not None and p.envelope_note:
+            lines.append(f"- `{name}`: {p.envelope_note}.")
+    for pol in pols:
+        broken = study.breakdowns(pol, grid="stress")
+        lines += ["", f"### Where `{pol}` breaks on the stress grid", ""]
+        if not broken:
+            lines.append(f"Nowhere: `{pol}` has >= 95 % success and no limit violation in every stress cell.")
+        lines += [_breakdown_line(r) for r in broken]
     return lines
 
 
@@ -551,30 +807,33 @@ def _md_all(study: StudyResult) -> list[str]:
         "left its range (the episode ends there), *speed* = a joint rate beyond its limit (peak ratio",
         "max |qd| / qd_max over the cell). All judged on the plant's true state (the harness's",
         "constraint-violation counts in the JSON use the observations, which sensor perturbations change).",
+        "*unwinnable*: episodes no admissible input could have won (see the success table).",
         "",
-        "| perturbation | level | policy | success | failure rate | limit / range / speed episodes "
-        "| peak speed ratio | violation steps | final err mean (m) | CVaR final err (m) "
+        "| grid | perturbation | level | policy | success | failure rate | limit / range / speed episodes "
+        "| peak speed ratio | violation steps | unwinnable | final err mean (m) | CVaR final err (m) "
         "| time to goal (s) | compute median (ms) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, lv in _cells_of(study):
-        for pol in _policies_of(study):
-            try:
-                r = study.row(pol, name, lv)
-            except KeyError:
-                continue
-            kinds = (
-                f"{r['limit_violation_episodes']} / {r.get('range_violation_episodes', '–')} / "
-                f"{r.get('speed_violation_episodes', '–')}"
-            )
-            peak = r.get("peak_speed_ratio")
-            lines.append(
-                f"| {name} | {_fmt_level(lv)} | {pol} | {r['success_rate']:.0%} | {r['failure_rate']:.0%} "
-                f"| {kinds} | {'–' if peak is None else f'{peak:.3f}'} "
-                f"| {r.get('true_violation_steps', r['constraint_violation_steps'])} "
-                f"| {r['final_error_mean']:.4f} | {r['cvar_final_error']:.4f} | {r['time_to_goal_mean']:.1f} "
-                f"| {r['compute_ms_median']:.2f} |"
-            )
+    for grid in ("default", "stress"):
+        for name, lv in _cells_of(study, grid):
+            for pol in _policies_of(study, grid):
+                try:
+                    r = study.row(pol, name, lv)
+                except KeyError:
+                    continue
+                kinds = (
+                    f"{r['limit_violation_episodes']} / {r.get('range_violation_episodes', '–')} / "
+                    f"{r.get('speed_violation_episodes', '–')}"
+                )
+                peak = r.get("peak_speed_ratio")
+                lines.append(
+                    f"| {grid} | {name} | {_fmt_level(lv)} | {pol} | {r['success_rate']:.0%} "
+                    f"| {r['failure_rate']:.0%} | {kinds} | {'–' if peak is None else f'{peak:.3f}'} "
+                    f"| {r.get('true_violation_steps', r['constraint_violation_steps'])} "
+                    f"| {r.get('unrecoverable_episodes', '–')} "
+                    f"| {r['final_error_mean']:.4f} | {r['cvar_final_error']:.4f} "
+                    f"| {r['time_to_goal_mean']:.1f} | {r['compute_ms_median']:.2f} |"
+                )
     return lines
 
 
@@ -585,7 +844,8 @@ def study_markdown(
     wall_time_s: float | None = None,
 ) -> str:
     """The markdown report: setup, the perturbations, a success table, the MPC verdict, all metrics."""
-    lines = _md_header(study, wall_time_s) + _md_success(study) + _md_breakdowns(study)
+    lines = _md_header(study, wall_time_s) + _md_success(study) + _md_target(study) + _md_breakdowns(study)
+    lines += _md_stress(study)
     if figures:
         lines += ["", "## Figures", ""]
         for f in figures:

@@ -9,7 +9,12 @@ Usage::
 
 Finished cells are appended to ``--cells`` (default ``<out-dir>/robustness_cells.jsonl``) as they
 arrive; running the same command again resumes (``--fresh`` starts over). Learned policies:
-``--learned PATH`` (repeatable).
+``--learned PATH`` (repeatable), or ``learned:NAME`` in ``--policies`` (the default set has the shipped
+``learned:distilled_mpc`` and ``learned:ppo``).
+
+Besides the default grid (the envelope) the study runs the breaking-point *stress grid* for
+``--stress-policies`` (default: the SCP-MPC variants among ``--policies``); ``--no-stress`` skips it,
+and so does ``--levels`` (one set of levels for every chosen perturbation).
 """
 
 from __future__ import annotations
@@ -19,7 +24,15 @@ import sys
 import time
 from pathlib import Path
 
-from policies.robustness import DEFAULT_ENV_KWARGS, DEFAULT_POLICIES, StudyConfig, default_grid, run_study
+from policies.robustness import (
+    DEFAULT_ENV_KWARGS,
+    DEFAULT_POLICIES,
+    DEFAULT_STRESS_POLICIES,
+    StudyConfig,
+    default_grid,
+    run_study,
+    stress_grid,
+)
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -38,12 +51,19 @@ def build_config(args: argparse.Namespace) -> StudyConfig:
         raise ValueError(f"unknown perturbations {unknown}; accepted: {sorted(grid)}")
     chosen = {n: (args.levels if args.levels else grid[n]) for n in names}
     policies = [p for p in args.policies.split(",") if p] + [f"learned:{p}" for p in args.learned]
+    stress = {} if args.levels or args.no_stress else {n: v for n, v in stress_grid().items() if n in names}
+    if args.stress_policies is None:
+        stress_policies = [p for p in DEFAULT_STRESS_POLICIES if p in policies]
+    else:
+        stress_policies = [p for p in args.stress_policies.split(",") if p]
     env_kwargs = dict(DEFAULT_ENV_KWARGS)
     if args.gravity is not None:
         env_kwargs["gravity"] = args.gravity
     return StudyConfig(
         policies=tuple(policies),
         grid=chosen,
+        stress_grid=stress if stress_policies else {},
+        stress_policies=tuple(stress_policies),
         goals=args.goals,
         goal_seed=args.goal_seed,
         perturbation_seed=args.perturbation_seed,
@@ -57,6 +77,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--learned", action="append", default=[], help="a learned model (path or shipped name), repeatable"
     )
+    ap.add_argument(
+        "--stress-policies", default=None, help="policies of the stress grid (default: the MPC variants run)"
+    )
+    ap.add_argument("--no-stress", action="store_true", help="skip the breaking-point stress grid")
     ap.add_argument("--perturbations", default="", help="comma-separated (default: all)")
     ap.add_argument("--levels", type=_floats, default=None, help="levels for every chosen perturbation")
     ap.add_argument("--goals", type=int, default=20)
@@ -91,7 +115,11 @@ def main(argv: list[str] | None = None) -> int:
     for name, lv in keys:
         vals = []
         for p in cfg.policies:
-            r = study.row(p, name, lv)
+            try:
+                r = study.row(p, name, lv)
+            except KeyError:  # a stress cell of a policy not on the stress grid
+                vals.append("–")
+                continue
             vals.append(f"{r['success_rate']:>6.0%} lim{r['limit_violation_episodes']:>3d}")
         print(f"{name:<18}{lv:>8g}  " + "  ".join(f"{v:>16}" for v in vals))
     print(f"{len(study.rows)} cells in {wall:.1f} s; wrote " + ", ".join(str(p) for p in paths))

@@ -4,8 +4,14 @@
 as a backend decorator passed through the env's ``backend=`` argument and/or Gymnasium wrappers, all
 under a :class:`~reachboom_gym.perturbations.wrappers.PerturbationSeeder`. Level 0 is always the
 nominal plant: no decorator and no wrapper but the seeder, so the env behaves exactly as
-``gym.make(env_id)``. The levels of the default study grid (``Perturbation.levels``) are chosen to be
-physically meaningful, not to make any policy look good; each is explained in ``level_meaning``.
+``gym.make(env_id)``.
+
+Two grids per perturbation. ``Perturbation.levels`` is the default study's *envelope*: levels tied to
+a hardware fact (the XL430's encoder and speed, the prototype's measured hysteresis, the bus latency,
+the Mars and Moon presets) or to what the actuator limits can physically reject, each explained in
+``level_meaning``. ``Perturbation.stress_levels`` are the *breaking-point* levels beyond it, run and
+reported by the study next to the envelope (so a level that left the envelope is still measured, and
+``envelope_note`` says why it left). Levels are not chosen to make any policy look good.
 """
 
 from __future__ import annotations
@@ -49,11 +55,14 @@ class Perturbation:
         name: registry key.
         summary: one line for tables.
         level_meaning: what the level is, with its unit.
-        levels: the default grid's levels (all nonzero; level 0 is the shared nominal cell).
+        levels: the default grid's levels, the envelope (all nonzero; level 0 is the shared nominal
+            cell).
         level_range: accepted [min, max] of the level.
         integer: the level must be an integer.
         backend: builds the plant for (level > 0, config), or None.
         wrapper: wraps the env for (level > 0, config, env), or None.
+        stress_levels: the breaking-point levels beyond the envelope.
+        envelope_note: why the envelope ends where it does (and what the stress levels are).
     """
 
     name: str
@@ -64,6 +73,8 @@ class Perturbation:
     integer: bool = False
     backend: BackendBuilder | None = None
     wrapper: WrapperBuilder | None = None
+    stress_levels: tuple[float, ...] = ()
+    envelope_note: str = ""
 
     def check_level(self, level: float) -> float:
         """``level`` as a float, or ``ValueError`` naming the accepted range."""
@@ -147,6 +158,8 @@ PERTURBATIONS: dict[str, Perturbation] = {
             (0.1, 0.25, 0.5),
             (0.0, 0.99),
             backend=_torque_plant,
+            stress_levels=(0.75, 0.9),
+            envelope_note="up to a 50 % error of every inner-loop parameter; 75 and 90 % are stress levels",
         ),
         Perturbation(
             "param_mismatch",
@@ -156,15 +169,23 @@ PERTURBATIONS: dict[str, Perturbation] = {
             (0.1, 0.2, 0.3),
             (0.0, 0.99),
             backend=_param_mismatch,
+            stress_levels=(0.5, 0.7),
+            envelope_note="the issue's +-30 %; 50 and 70 % are stress levels",
         ),
         Perturbation(
             "gravity_mismatch",
             "the inner loop compensates the env's gravity preset; the plant's is (1 + level) times it",
             "g_plant / g_model - 1 on the torque plant. With the study's Mars model: -0.565 = a Moon "
-            "plant, -1 = zero-g, +1.636 = an Earth plant (a Mars-tuned boom tried in an Earth lab)",
-            (-1.0, -0.565, 1.636),
+            "plant, -1 = zero-g, +0.3 = a gravity load 30 % above the model's (the same +30 % as "
+            "param_mismatch's mass error), +1.636 = an Earth plant (a Mars-tuned boom in an Earth lab)",
+            (-1.0, -0.565, 0.3),
             (-1.0, 3.0),
             backend=_gravity_mismatch,
+            stress_levels=(1.0, 1.636),
+            envelope_note="an Earth plant (+1.636, in the envelope until this study) left it: the XL430s "
+            "cannot hold the goal at rest for 4 of the 20 suite goals there (|G(q_goal)| above the stall "
+            "torque, episode_bounds), so no policy can reach 95 %; it stays as a stress level with 2x "
+            "Mars (+1.0)",
         ),
         Perturbation(
             "friction",
@@ -174,6 +195,9 @@ PERTURBATIONS: dict[str, Perturbation] = {
             (0.1, 0.25, 0.5),
             (0.0, 1.0),
             backend=_friction,
+            stress_levels=(0.75, 0.9),
+            envelope_note="up to half the actuator limit lost to Coulomb friction; 0.75 and 0.9 are "
+            "stress levels (at 1 a joint at rest can never move)",
         ),
         Perturbation(
             "sensor_noise",
@@ -183,6 +207,8 @@ PERTURBATIONS: dict[str, Perturbation] = {
             (0.001, 0.003, 0.01),
             (0.0, 0.1),
             wrapper=_noise,
+            stress_levels=(0.03, 0.1),
+            envelope_note="up to a vision-grade joint estimate; 3 and 10 cm / mrad are stress levels",
         ),
         Perturbation(
             "quantization",
@@ -192,15 +218,20 @@ PERTURBATIONS: dict[str, Perturbation] = {
             (1.0, 2.0, 4.0),
             (0.0, 1000.0),
             wrapper=_quantize,
+            stress_levels=(8.0, 16.0),
+            envelope_note="up to a 1024-tick encoder; 512- and 256-tick encoders are stress levels",
         ),
         Perturbation(
             "delay",
             "actuation delay",
-            "delay in control periods (0.1 s each)",
+            "delay in control periods (0.1 s each); the Dynamixel bus's read-compute-write cycle takes "
+            "a few tens of ms, so 1 period covers the hardware and 3 is a slow (e.g. relayed) link",
             (1.0, 2.0, 3.0),
             (0.0, 50.0),
             integer=True,
             backend=_delay,
+            stress_levels=(5.0, 8.0),
+            envelope_note="up to 0.3 s; 0.5 and 0.8 s are stress levels",
         ),
         Perturbation(
             "deploy_rate",
@@ -210,33 +241,51 @@ PERTURBATIONS: dict[str, Perturbation] = {
             (1.0, 1.5, 2.0),
             (0.0, 100.0),
             backend=_deploy_rate,
+            stress_levels=(3.0, 4.0),
+            envelope_note="down to half the no-load speed (a loaded deployer); a third and a quarter "
+            "are stress levels",
         ),
         Perturbation(
             "hysteresis",
             "extend/retract hysteresis of the boom length (fitted to the prototype's curves)",
             "scale of the measured hysteresis band (1 = the prototype: up to ~9 cm between extending "
             "and retracting at the same motor position)",
-            (0.5, 1.0, 2.0),
+            (0.25, 0.5, 1.0),
             (0.0, 5.0),
             backend=_hysteresis,
+            stress_levels=(2.0, 3.0),
+            envelope_note="up to the measured prototype (level 1); twice its band (2, in the envelope "
+            "until this study) and three times are extrapolations beyond any measurement, now stress "
+            "levels",
         ),
         Perturbation(
             "hysteresis_encoder",
             "the same hysteresis, but the boom length is measured by the deployer's encoder (as on hardware)",
             "as for hysteresis; the policy reads the length through the band's centre curve (the best "
             "direction-blind calibration) while success is judged at the tip: a +-half-band reading error",
-            (0.5, 1.0, 2.0),
+            (0.25, 0.5, 1.0),
             (0.0, 5.0),
             backend=_hysteresis,
             wrapper=_encoder,
+            stress_levels=(2.0, 3.0),
+            envelope_note="as for hysteresis (level 2 was in the envelope until this study). Beyond "
+            "level 1 the reading error exceeds the 3 cm tolerance over much of the stroke, and a constant "
+            "offset on a measured position is unobservable from that measurement: only a tip or length "
+            "sensor (or a direction-aware calibration) can fix it, not an estimator",
         ),
         Perturbation(
             "push",
             "an impulse on the end effector once per episode (random time in 1-5 s, random direction)",
-            "impulse in N*s (0.03 N*s is a 0.3 N shove for 0.1 s; it moves the tip ~0.2 m/s at 1.5 m)",
-            (0.01, 0.03, 0.1),
+            "impulse in N*s (0.03 N*s is a 0.3 N shove for 0.1 s; it moves the tip ~0.2 m/s at 1.5 m, "
+            "about 0.13 rad/s on a gimbal, which brakes to rest in ~0.11 rad at 0.075 rad/s^2)",
+            (0.003, 0.01, 0.03),
             (0.0, 1.0),
             backend=_push,
+            stress_levels=(0.1, 0.3),
+            envelope_note="0.1 N*s (in the envelope until this study) gives ~0.45 rad/s on a gimbal, "
+            "whose braking distance at the actuator limit, ~1.3 rad, is most of the joint range: in 12 "
+            "of 20 episodes a joint must leave its range whatever the policy (episode_bounds); even at "
+            "0.03 N*s a push near a stop can be unrecoverable, which the study counts",
         ),
     )
 }

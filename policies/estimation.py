@@ -1,0 +1,430 @@
+"""State estimation for the policies: a Kalman filter with disturbance states, and a wrapper policy.
+
+The planner's ``accel`` model is a double integrator per joint, q'' = u. Offset-free MPC (Pannocchia &
+Rawlings 2003; Maeder, Borrelli & Morari 2009) augments it with disturbance states that the model
+error is lumped into, estimates them with the state from the measurements, and plans with them:
+
+- an *input* disturbance w (3,) in the action's units, q'' = u + w, constant up to a random walk. It
+  lumps joint friction, a computed-torque inner loop's offset, a plant heavier or lighter than the
+  model: everything that makes the joint accelerate differently from what was commanded;
+- optionally an *output* disturbance b (3,) on the measured rates (a velocity-sensor bias:
+  qd_measured = qd + b), the only output disturbance this model can observe: a constant offset on the
+  measured q is indistinguishable from q itself ([[A - I, B_d], [C, C_d]] loses rank), which is why a
+  direction-blind length calibration (the boom's hysteresis) cannot be estimated away.
+
+Per joint the augmented state is z = [q, qd, w(, b)], the exact discretization over the period dt
+with u held (:func:`accel_disturbance_model`), measured y = [q, qd] (+ b) with white noise of std
+(sigma_q, sigma_qd). :class:`KalmanFilter` is the plain linear filter (predict with the applied input,
+update with the measurement; Joseph-form covariance update).
+
+:class:`EstimatingPolicy` puts the filter in front of any policy: each step it updates the filter with
+the observation's q, qd, hands the inner policy the observation with the *estimated* q, qd (and p_ee
+recomputed from them), and applies u = u_inner - w_hat clipped to the actuator limits. For the matched
+input disturbance of the accel model that is exactly "plan with the estimated disturbance": the model
+x+ = A x + B (u + w_hat) under u = u_inner - w_hat is the nominal model under u_inner, so the MPC's plan
+from the estimated state is the offset-free plan, and its steady-state target input is u_s = -w_hat
+(reached without an offset while |w_hat| stays inside the limits; the limits are enforced by the clip).
+It reads only the observation and the actions it returns; model, period and limits are passed in.
+
+>>> import gymnasium as gym, reachboom_gym                                        # doctest: +SKIP
+>>> from policies.registry import make_policy
+>>> policy = make_policy("mpc_robust", gym.make("ReachBoom-v0"))   # MPC + KF + offset-free
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from policies.base import BasePolicy, FloatArray, env_config
+from reachboom_gym.config import OBS_SLICES
+from reachboom_gym.model import forward_kinematics
+
+_Q, _QD, _PEE = OBS_SLICES["q"], OBS_SLICES["qd"], OBS_SLICES["p_ee"]
+
+
+def _positive_triple(name: str, value: ArrayLike, allow_zero: bool = False) -> FloatArray:
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
+    ok = np.all(np.isfinite(arr)) and (np.all(arr >= 0) if allow_zero else np.all(arr > 0))
+    if not ok:
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be a number or 3 numbers, finite and {bound}, got {value!r}")
+    return arr
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """A discrete linear Gaussian model x+ = A x + B u + noise(Q), y = C x + noise(R).
+
+    Attributes:
+        A: (n, n); B: (n, m); C: (p, n); Q: process noise covariance (n, n); R: measurement noise
+            covariance (p, p).
+        state_names: names of the n states (for info and tests).
+    """
+
+    A: FloatArray
+    B: FloatArray
+    C: FloatArray
+    Q: FloatArray
+    R: FloatArray
+    state_names: tuple[str, ...]
+
+    @property
+    def n(self) -> int:
+        """State dimension."""
+        return int(self.A.shape[0])
+
+    def observable(self) -> bool:
+        """True when (A, C) is observable (rank of the observability matrix is n)."""
+        blocks, m = [], self.C
+        for _ in range(self.n):
+            blocks.append(m)
+            m = m @ self.A
+        return int(np.linalg.matrix_rank(np.vstack(blocks))) == self.n
+
+
+def accel_disturbance_model(
+    dt: float,
+    sigma_q: ArrayLike,
+    sigma_qd: ArrayLike,
+    sigma_accel: ArrayLike,
+    sigma_w: ArrayLike,
+    velocity_bias: bool = False,
+    sigma_b: ArrayLike = 1e-4,
+) -> LinearModel:
+    """The accel double integrator of 3 joints augmented with disturbance states, discretized exactly.
+
+    States, joint-major: for joint i ``q_i, qd_i, w_i`` (then ``b_i`` with ``velocity_bias``); w_i is
+    the input disturbance (q_i'' = u_i + w_i), b_i the bias of the measured rate. Process noise: white
+    acceleration of std ``sigma_accel`` over the period (q, qd rows; the usual discrete white-noise
+    acceleration model) and random walks of w, b with per-period std ``sigma_w``, ``sigma_b``.
+
+    Args:
+        dt: control period, s (> 0).
+        sigma_q: measurement noise std of q (3,) or scalar, rad, rad, m.
+        sigma_qd: measurement noise std of qd (3,) or scalar, rad/s, rad/s, m/s.
+        sigma_accel: unmodelled acceleration std (3,) or scalar, rad/s^2, rad/s^2, m/s^2.
+        sigma_w: per-period random-walk std of w (3,) or scalar, action units (>= 0).
+        velocity_bias: add the rate-bias states b.
+        sigma_b: per-period random-walk std of b (3,) or scalar, rad/s, rad/s, m/s.
+
+    Returns:
+        the model (n = 9 or 12 states, m = 3 inputs, p = 6 measurements ordered q (3), qd (3)).
+    """
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be finite and > 0 s, got {dt!r}")
+    sq, sv = _positive_triple("sigma_q", sigma_q), _positive_triple("sigma_qd", sigma_qd)
+    sa = _positive_triple("sigma_accel", sigma_accel, allow_zero=True)
+    sw = _positive_triple("sigma_w", sigma_w, allow_zero=True)
+    sb = _positive_triple("sigma_b", sigma_b, allow_zero=True)
+    k = 4 if velocity_bias else 3
+    n = 3 * k
+    a, b, c, q = np.zeros((n, n)), np.zeros((n, 3)), np.zeros((6, n)), np.zeros((n, n))
+    names: list[str] = []
+    for i in range(3):
+        o = k * i
+        a[o : o + 3, o : o + 3] = [[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]]
+        b[o : o + 2, i] = [0.5 * dt * dt, dt]
+        c[i, o] = 1.0
+        c[3 + i, o + 1] = 1.0
+        g = np.array([0.5 * dt * dt, dt])
+        q[o : o + 2, o : o + 2] = sa[i] ** 2 * np.outer(g, g)
+        q[o + 2, o + 2] = sw[i] ** 2
+        names += [f"q{i}", f"qd{i}", f"w{i}"]
+        if velocity_bias:
+            a[o + 3, o + 3] = 1.0
+            c[3 + i, o + 3] = 1.0
+            q[o + 3, o + 3] = sb[i] ** 2
+            names.append(f"b{i}")
+    r = np.diag(np.concatenate((sq**2, sv**2)))
+    return LinearModel(a, b, c, q, r, tuple(names))
+
+
+class KalmanFilter:
+    """The linear Kalman filter of a :class:`LinearModel` (one estimate; copy it for several).
+
+    Use: :meth:`initialize` with the first measurement, then each period :meth:`predict` with the input
+    that was applied and :meth:`update` with the new measurement.
+
+    Args:
+        model: the model.
+        initial_std: prior std of the states the first measurement does not pin (n,) or scalar, in each
+            state's unit (the measured states start at the measurement with the measurement's variance).
+    """
+
+    def __init__(self, model: LinearModel, initial_std: ArrayLike = 1.0) -> None:
+        self.model = model
+        s = np.broadcast_to(np.asarray(initial_std, dtype=float), (model.n,)).copy()
+        if not np.all(np.isfinite(s)) or np.any(s <= 0):
+            raise ValueError(f"initial_std must be finite and > 0 ({model.n} states), got {initial_std!r}")
+        self.initial_std = s
+        self.x: FloatArray = np.zeros(model.n)
+        self.P: FloatArray = np.diag(s**2)
+        self.initialized = False
+
+    def initialize(self, y: ArrayLike) -> FloatArray:
+        """Start from measurement y (p,): measured states at y (least squares), the rest at 0."""
+        y = self._measurement(y)
+        m = self.model
+        self.x = np.linalg.lstsq(m.C, y, rcond=None)[0]
+        p = np.diag(self.initial_std**2)
+        measured = np.any(m.C != 0, axis=0)
+        # measured states: the measurement's variance (a pure-state column of C) instead of the prior
+        for j in np.flatnonzero(measured):
+            rows = np.flatnonzero(m.C[:, j])
+            if np.count_nonzero(m.C[rows[0]]) == 1:
+                p[j, j] = m.R[rows[0], rows[0]]
+                self.x[j] = y[rows[0]]
+        self.P = p
+        self.initialized = True
+        return self.x.copy()
+
+    def _measurement(self, y: ArrayLike) -> FloatArray:
+        arr = np.asarray(y, dtype=float).reshape(-1)
+        if arr.shape != (self.model.C.shape[0],) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"measurement must be {self.model.C.shape[0]} finite numbers, got {y!r}")
+        return arr
+
+    def predict(self, u: ArrayLike, Q: FloatArray | None = None) -> FloatArray:
+        """Time update with the applied input u (m,); returns the predicted state (n,).
+
+        Args:
+            u: the input applied over the period.
+            Q: process noise covariance (n, n) of this period (None: the model's).
+        """
+        uu = np.asarray(u, dtype=float).reshape(-1)
+        if uu.shape != (self.model.B.shape[1],) or not np.all(np.isfinite(uu)):
+            raise ValueError(f"u must be {self.model.B.shape[1]} finite numbers, got {u!r}")
+        m = self.model
+        self.x = m.A @ self.x + m.B @ uu
+        self.P = m.A @ self.P @ m.A.T + (m.Q if Q is None else Q)
+        return self.x.copy()
+
+    def update(self, y: ArrayLike) -> FloatArray:
+        """Measurement update with y (p,); returns the filtered state (n,). Joseph form for P."""
+        yy = self._measurement(y)
+        m = self.model
+        s = m.C @ self.P @ m.C.T + m.R
+        k = np.linalg.solve(s, m.C @ self.P).T
+        self.x = self.x + k @ (yy - m.C @ self.x)
+        ikc = np.eye(m.n) - k @ m.C
+        self.P = ikc @ self.P @ ikc.T + k @ m.R @ k.T
+        return self.x.copy()
+
+    def step(self, u_prev: ArrayLike | None, y: ArrayLike, Q: FloatArray | None = None) -> FloatArray:
+        """One period: initialize on the first call (``u_prev`` ignored), else predict with ``u_prev``
+        (and process noise ``Q``, None: the model's) and update with ``y``. Returns the filtered state."""
+        if not self.initialized:
+            return self.initialize(y)
+        if u_prev is None:
+            raise ValueError(
+                "u_prev (the input applied since the last measurement) is needed after the first"
+            )
+        self.predict(u_prev, Q)
+        return self.update(y)
+
+    def reset(self) -> None:
+        """Forget the estimate (the next :meth:`step` initializes from its measurement)."""
+        self.x = np.zeros(self.model.n)
+        self.P = np.diag(self.initial_std**2)
+        self.initialized = False
+
+    def indices(self, prefix: str) -> list[int]:
+        """Indices of the states named ``prefix<i>`` for i = 0, 1, 2 (e.g. "q", "qd", "w")."""
+        return [self.model.state_names.index(f"{prefix}{i}") for i in range(3)]
+
+
+#: Default tuning of the accel-model filter (``EstimatingPolicy.for_accel``), chosen on reset seeds 0-9
+#: of a few robustness cells (friction 0.5, delay 2 and 3, hysteresis 2, deploy rate 2, sensor noise
+#: 0.01, quantization 4x, push 0.03 N*s, nominal). Measurement stds: the worst sensor of the study's
+#: envelope (vision-grade, 1 cm / 10 mrad, 0.1 m/s / rad/s; on a better sensor the filter trusts the
+#: model more than it needs to). Unmodelled acceleration 0.5 u_max (std per period): with 0.13 u_max
+#: the estimate lags a delayed plant (delay 2: 50 % success); with 2 u_max it is nearly the raw
+#: measurement again. Disturbance random walk 0.3 u_max per period: Coulomb friction flips sign with the
+#: joint rate and a slower estimate stick-slips around the goal (0.02-0.1 u_max: 50-60 % at friction
+#: 0.5, 0.3: 100 %, 1.0: 100 % but sensor noise 0.01 falls to 80 %). What it costs: integral action
+#: fights a 3-period delay, the boom's backlash-like hysteresis and a deploy-rate cap (the estimate
+#: winds up while the plant cannot follow); the study reports it (``mpc_kf``: the filter alone).
+DEFAULT_SIGMA_Q = 0.01
+DEFAULT_SIGMA_QD = 0.1
+#: sigma_accel as a fraction of the actuator limit.
+DEFAULT_ACCEL_RATE = 0.5
+#: sigma_w as a fraction of the actuator limit (per control period).
+DEFAULT_DISTURBANCE_RATE = 0.3
+
+
+class EstimatingPolicy(BasePolicy):
+    """Any policy behind a Kalman filter (see the module docstring); offset-free with ``compensate``.
+
+    Args:
+        inner: a policy with SB3's ``predict`` (and optionally ``reset``) acting on 15-float observations.
+        filter_factory: a fresh :class:`KalmanFilter` per environment index, whose model has states named
+            ``q<i>``, ``qd<i>`` (and ``w<i>`` for the input disturbance) and 6 measurements [q, qd].
+        u_max: actuator limits (3,), the action's units.
+        compensate: apply u_inner - w_hat (offset-free); False: filter only.
+        q_range: (q_min (3,), q_max (3,)) joint range (rad, rad, m) the estimate is projected into, or
+            None. A joint cannot be beyond its stop, while a noisy reading at the stop can be (the
+            boom starts retracted at d_min): a planner whose state bounds are the range would be handed
+            an infeasible initial state.
+        w_bound: the compensated disturbance is clipped to +-w_bound * u_max (anti-windup; 1: the
+            limits themselves).
+    """
+
+    def __init__(
+        self,
+        inner: Any,
+        filter_factory: Any,
+        u_max: ArrayLike,
+        compensate: bool = True,
+        q_range: tuple[ArrayLike, ArrayLike] | None = None,
+        w_bound: float = 1.0,
+    ) -> None:
+        super().__init__(u_max, clip=True)
+        if not (np.isfinite(w_bound) and 0.0 < w_bound <= 1.0):
+            raise ValueError(f"w_bound must be in (0, 1] (a fraction of u_max), got {w_bound!r}")
+        self.w_bound = float(w_bound)
+        self.w_max = self.w_bound * self.u_max
+        if q_range is None:
+            self.q_lo, self.q_hi = np.full(3, -np.inf), np.full(3, np.inf)
+        else:
+            self.q_lo = np.asarray(q_range[0], dtype=float).reshape(-1)
+            self.q_hi = np.asarray(q_range[1], dtype=float).reshape(-1)
+            if self.q_lo.shape != (3,) or self.q_hi.shape != (3,) or not np.all(self.q_lo < self.q_hi):
+                raise ValueError(
+                    f"q_range must be (q_min (3,), q_max (3,)) with q_min < q_max, got {q_range!r}"
+                )
+        if not callable(getattr(inner, "predict", None)):
+            raise ValueError(f"inner must have predict(obs, ...), got {inner!r}")
+        probe = filter_factory()
+        if not isinstance(probe, KalmanFilter) or probe.model.C.shape[0] != 6:
+            raise ValueError("filter_factory must make KalmanFilters measuring [q (3), qd (3)]")
+        self.iq, self.iqd = probe.indices("q"), probe.indices("qd")
+        names = probe.model.state_names
+        self.iw = probe.indices("w") if all(f"w{i}" in names for i in range(3)) else None
+        if compensate and self.iw is None:
+            raise ValueError("compensate=True needs a filter with input-disturbance states w0..w2")
+        self.inner = inner
+        self.filter_factory = filter_factory
+        self.compensate = bool(compensate)
+        self._filters: dict[int, KalmanFilter] = {}
+        self._last_u: dict[int, FloatArray] = {}
+        self._starts: set[int] = set()
+        self.last_estimate: dict[int, FloatArray] = {}
+        self._info: dict[str, Any] = {}
+
+    @classmethod
+    def for_accel(
+        cls,
+        inner: Any,
+        dt: float,
+        u_max: ArrayLike,
+        *,
+        sigma_q: ArrayLike = DEFAULT_SIGMA_Q,
+        sigma_qd: ArrayLike = DEFAULT_SIGMA_QD,
+        sigma_accel: ArrayLike | None = None,
+        sigma_w: ArrayLike | None = None,
+        compensate: bool = True,
+        velocity_bias: bool = False,
+        q_range: tuple[ArrayLike, ArrayLike] | None = None,
+        w_bound: float = 1.0,
+        w_prior: float = 1.0,
+    ) -> EstimatingPolicy:
+        """The wrapper with the accel-model filter of :func:`accel_disturbance_model` (see its args);
+        ``sigma_accel=None`` is :data:`DEFAULT_ACCEL_RATE` * u_max, ``sigma_w=None``
+        :data:`DEFAULT_DISTURBANCE_RATE` * u_max; the initial std of the disturbance states is ``w_prior``
+        * u_max. ``q_range``, ``w_bound``: as in the constructor."""
+        um = np.asarray(u_max, dtype=float).reshape(-1)
+        if um.shape != (3,) or not np.all(np.isfinite(um)) or np.any(um <= 0):
+            raise ValueError(f"u_max must be 3 finite numbers > 0, got {u_max!r}")
+        sw = DEFAULT_DISTURBANCE_RATE * um if sigma_w is None else sigma_w
+        sa = DEFAULT_ACCEL_RATE * um if sigma_accel is None else sigma_accel
+        model = accel_disturbance_model(dt, sigma_q, sigma_qd, sa, sw, velocity_bias)
+        k = 4 if velocity_bias else 3
+        std = np.ones(model.n)
+        for i in range(3):
+            std[k * i + 2] = w_prior * um[i]
+        return cls(inner, lambda: KalmanFilter(model, std), u_max, compensate, q_range, w_bound)
+
+    @classmethod
+    def from_env(cls, env: Any, inner: Any = None, **kwargs: Any) -> EstimatingPolicy:  # type: ignore[override]
+        """The accel-model wrapper around ``inner`` with the env's period, limits and joint range.
+
+        Raises:
+            ValueError: the env does not run the ``accel`` model (the filter's model) or no inner policy.
+        """
+        cfg = env_config(env)
+        if cfg.dynamics != "accel":
+            raise ValueError(f"the estimator models the accel plant; env dynamics is {cfg.dynamics!r}")
+        if inner is None:
+            raise ValueError("give the inner policy")
+        kwargs.setdefault("q_range", (cfg.params.q_min, cfg.params.q_max))
+        return cls.for_accel(inner, cfg.dt, cfg.u_max_array, **kwargs)
+
+    @property
+    def last_info(self) -> dict[str, Any]:
+        """The inner policy's ``last_info`` (if any) plus the estimate of environment 0."""
+        return {**dict(getattr(self.inner, "last_info", {}) or {}), **self._info}
+
+    def _predict(self, obs: FloatArray) -> FloatArray:
+        filtered = np.array(obs, dtype=float, copy=True)
+        for i in range(obs.shape[0]):
+            kf = self._filters.get(i)
+            if kf is None:
+                kf = self._filters[i] = self.filter_factory()
+                self._starts.add(i)
+            y = np.concatenate((obs[i, _Q], obs[i, _QD]))
+            kf.step(self._last_u.get(i), y)
+            self._project(kf)
+            z = kf.x.copy()
+            filtered[i, _Q] = z[self.iq]
+            filtered[i, _QD] = z[self.iqd]
+            filtered[i, _PEE] = forward_kinematics(z[self.iq])
+            self.last_estimate[i] = z
+        starts = np.array([i in self._starts for i in range(obs.shape[0])])
+        self._starts.clear()
+        u, _ = self.inner.predict(filtered, episode_start=starts, deterministic=True)
+        u = np.asarray(u, dtype=float).reshape(obs.shape[0], 3)
+        w = np.zeros((obs.shape[0], 3))
+        if self.compensate:
+            assert self.iw is not None
+            w = np.array([self.last_estimate[i][self.iw] for i in range(obs.shape[0])])
+            w = np.clip(w, -self.w_max, self.w_max)
+            u = u - w
+        u = np.clip(u, -self.u_max, self.u_max)
+        for i in range(obs.shape[0]):
+            self._last_u[i] = u[i].copy()
+        self._info = {"x_hat": filtered[0, :6].copy(), "w_hat": w[0].copy()}
+        return u
+
+    def _project(self, kf: KalmanFilter) -> None:
+        """Clip the estimated q into the joint range; at a stop, drop a rate pointing out of it."""
+        q, qd = kf.x[self.iq], kf.x[self.iqd]
+        qc = np.clip(q, self.q_lo, self.q_hi)
+        out = ((qc <= self.q_lo) & (qd < 0)) | ((qc >= self.q_hi) & (qd > 0))
+        kf.x[self.iq] = qc
+        kf.x[self.iqd] = np.where(out, 0.0, qd)
+
+    def _reset_index(self, index: int) -> None:
+        self._filters.pop(index, None)
+        self._last_u.pop(index, None)
+        self.last_estimate.pop(index, None)
+
+    def _reset_all(self) -> None:
+        self._filters.clear()
+        self._last_u.clear()
+        self.last_estimate.clear()
+        self._starts.clear()
+        self._info = {}
+        if callable(getattr(self.inner, "reset", None)):
+            self.inner.reset()
+
+
+__all__ = [
+    "KalmanFilter",
+    "LinearModel",
+    "EstimatingPolicy",
+    "accel_disturbance_model",
+]
