@@ -41,6 +41,14 @@ def test_level_zero_is_nominal_and_default_levels_change_the_rollout(name: str) 
         assert not np.array_equal(obs[:n], nominal[:n]), (name, lv)
 
 
+@pytest.mark.parametrize("name", perturbation_names())
+def test_stress_levels_lie_beyond_the_envelope_and_are_explained(name: str) -> None:
+    p = get_perturbation(name)
+    assert p.stress_levels and min(p.stress_levels) > max(p.levels)
+    assert all(p.check_level(lv) == lv for lv in p.stress_levels)
+    assert len(p.envelope_note) > 20
+
+
 def test_sensor_noise_has_the_claimed_std_and_leaves_the_true_state() -> None:
     level = 0.01
     env = make_env("sensor_noise", level, seed=0, **KW)

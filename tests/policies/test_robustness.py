@@ -10,7 +10,16 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from policies.robustness import StudyConfig, cvar, default_grid, make_study_policy, run_cell, run_study
+from policies.robustness import (
+    DEFAULT_POLICIES,
+    StudyConfig,
+    cvar,
+    default_grid,
+    make_study_policy,
+    run_cell,
+    run_study,
+    stress_grid,
+)
 
 BUDGET = os.environ.get("REACHBOOM_BUDGET", "full")
 
@@ -27,7 +36,20 @@ def test_default_grid_is_big_enough() -> None:
     cfg = StudyConfig()
     assert len(cfg.policies) >= 5 and len(cfg.grid) >= 6 and cfg.goals >= 20
     assert all(len(v) == 3 for v in cfg.grid.values())
-    assert len(cfg.cells()) == len(cfg.policies) * (1 + sum(len(v) for v in default_grid().values()))
+    envelope = len(cfg.policies) * (1 + sum(len(v) for v in default_grid().values()))
+    stress = len(cfg.stress_policies) * sum(len(v) for v in stress_grid().values())
+    assert len(cfg.cells()) == envelope + stress
+    assert sum(c["grid"] == "stress" for c in cfg.cells()) == stress > 0
+    # the issue's policy set: open-loop SCP, SCP-MPC, PD raw and saturated, and the learned policies
+    assert {"scp", "mpc", "mpc_robust", "pd", "pd_saturated", "learned:distilled_mpc", "learned:ppo"} <= set(
+        DEFAULT_POLICIES
+    )
+    assert set(cfg.stress_policies) <= set(cfg.policies)
+
+
+def test_a_level_cannot_be_in_both_grids() -> None:
+    with pytest.raises(ValueError, match="both"):
+        StudyConfig(grid={"delay": (1.0, 2.0)}, stress_grid={"delay": (2.0, 5.0)})
 
 
 def test_bad_study_config_raises() -> None:
@@ -59,10 +81,15 @@ def test_learned_policy_spec_is_pluggable_or_says_why_not() -> None:
 def test_small_study_end_to_end(tmp_path: Path) -> None:
     goals = 3 if BUDGET == "small" else 10
     cfg = StudyConfig(
-        policies=("mpc", "pd", "pd_saturated"), grid={"delay": (2.0,), "push": (0.1,)}, goals=goals
+        policies=("mpc", "pd", "pd_saturated"),
+        grid={"delay": (2.0,), "push": (0.03,)},
+        stress_grid={"push": (0.3,)},
+        stress_policies=("pd_saturated",),
+        goals=goals,
     )
     study = run_study(cfg, tmp_path / "cells.jsonl", workers=2, progress=False)
-    assert len(study.rows) == 3 * 3
+    assert len(study.rows) == 3 * 3 + 1
+    assert study.row("pd_saturated", "push", 0.3)["grid"] == "stress"
     mpc = study.row("mpc", "nominal", 0.0)
     assert mpc["success_rate"] == 1.0 and mpc["limit_violation_steps"] == 0
     # the paper's raw PD asks for more than the actuators give; saturated PD never does
@@ -78,9 +105,44 @@ def test_small_study_end_to_end(tmp_path: Path) -> None:
     paths = study.write(tmp_path / "r.json", tmp_path / "r.md", tmp_path / "fig", wall_time_s=1.0)
     names = {p.name for p in paths}
     assert {"robustness_success.png", "robustness_violations.png", "robustness_cvar.png"} <= names
+    assert "robustness_breaking_points.png" in names
     assert all(p.stat().st_size > 1000 for p in paths)
     md = (tmp_path / "r.md").read_text()
-    assert "## Where `mpc` breaks" in md and "| push | 0.1 | mpc |" in md
+    assert "## Breaking points" in md and "| push | 0.3 |" in md and "*envelope*" in md
+    assert "### Where `mpc` breaks" in md and "| default | push | 0.03 | mpc |" in md
+
+
+def test_physical_bounds_agree_with_what_happened() -> None:
+    """A push that leaves a joint faster than it can brake before its stop must end out of range."""
+    goals = 4 if BUDGET == "small" else 10
+    cell = StudyConfig(
+        policies=("pd_saturated",), grid={"push": (0.3,)}, stress_grid={}, goals=goals
+    ).cells()[1]
+    out = run_cell(cell)
+    m, eps = out["metrics"], out["episodes"]
+    judged = [e for e in eps if e["recoverable"] is not None]
+    assert judged and m["unrecoverable_episodes"] == sum(not e["recoverable"] for e in judged) >= 1
+    for e in judged:
+        if e["unavoidable_exit"]:
+            assert e["left_range"] and not e["success"], e
+    assert 0.0 <= m["success_rate_recoverable"] <= 1.0
+    # an Earth plant under the Mars model: the unholdable goals are those whose gravity load exceeds
+    # the XL430 stall torque, computed here independently of the study
+    from reachboom_gym.model import BoomParams, gravity_torque
+    from reachboom_gym.perturbations import make_env
+
+    cell = StudyConfig(
+        policies=("pd_saturated",), grid={"gravity_mismatch": (1.636,)}, stress_grid={}, goals=goals
+    )
+    out = run_cell(cell.cells()[1])
+    env = make_env("gravity_mismatch", 1.636, gravity="mars")
+    earth = BoomParams.with_gravity("mars").replace(gravity=BoomParams.with_gravity("mars").gravity * 2.636)
+    expected = 0
+    for seed in range(goals):
+        obs, _ = env.reset(seed=seed)
+        tau = gravity_torque(obs[6:9].astype(float), earth)
+        expected += bool(np.any(np.abs(tau) > np.asarray(earth.torque_max)))
+    assert out["metrics"]["unholdable_goal_episodes"] == expected
 
 
 def test_safety_is_judged_on_the_true_state_not_the_noisy_observation() -> None:

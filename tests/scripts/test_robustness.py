@@ -106,3 +106,26 @@ def test_interrupted_runs_resume_without_redoing_cells(tmp_path: Path) -> None:
     keys = [json.loads(x)["key"] for x in after]
     assert len(keys) == 9 and len(set(keys)) == 9  # ... and never run twice
     assert "9 cells" in res.stdout
+
+
+def test_script_runs_the_stress_grid_for_the_mpc_policies(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    argv = ["--policies", "mpc_robust,pd_saturated", "--perturbations", "push", "--goals", "1"]
+    argv += [
+        "--workers",
+        "1",
+        "--out-dir",
+        str(tmp_path),
+        "--fig-dir",
+        str(tmp_path / "fig"),
+        "--no-progress",
+    ]
+    assert script.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "10 cells" in out  # 2 policies x (nominal + 3 envelope levels) + mpc_robust x 2 stress levels
+    data = json.loads((tmp_path / "robustness.json").read_text())
+    stress = [c for c in data["cells"] if c["grid"] == "stress"]
+    assert {c["policy"] for c in stress} == {"mpc_robust"} and {c["level"] for c in stress} == {0.1, 0.3}
+    assert data["config"]["stress_policies"] == ["mpc_robust"]
+    assert (tmp_path / "fig" / "robustness_breaking_points.png").exists()
+    assert script.main(argv + ["--no-stress", "--cells", str(tmp_path / "other.jsonl")]) == 0
+    assert "8 cells" in capsys.readouterr().out

@@ -1,0 +1,224 @@
+"""The Kalman filter with disturbance states and the estimating wrapper policy (policies.estimation)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import reachboom_gym  # noqa: F401
+from policies.estimation import (
+    EstimatingPolicy,
+    KalmanFilter,
+    LinearModel,
+    accel_disturbance_model,
+)
+from policies.mpc import MPCPolicy
+from policies.pd import PDPolicy
+from policies.registry import make_policy
+from reachboom_gym.backends.sim import SimBackend
+from reachboom_gym.config import OBS_SLICES, EnvConfig
+from reachboom_gym.perturbations import BackendDecorator
+
+DT = 0.1
+U_MAX = np.array([0.075, 0.075, 0.5])
+
+
+def _simulate_filter(kf: KalmanFilter, steps: int, sigma: tuple[float, float], w: np.ndarray, seed: int):
+    """Double integrator q'' = u + w with a known sinusoidal u; returns (true, measured, filtered) states."""
+    rng = np.random.default_rng(seed)
+    x = np.array([0.1, -0.2, 0.5, 0.0, 0.0, 0.0])
+    truth, meas, est = [], [], []
+    u_prev = None
+    for k in range(steps):
+        y = x + np.concatenate((sigma[0] * rng.normal(size=3), sigma[1] * rng.normal(size=3)))
+        z = kf.step(u_prev, y)
+        truth.append(x.copy())
+        meas.append(y)
+        est.append(np.concatenate((z[kf.indices("q")], z[kf.indices("qd")])))
+        u = 0.5 * U_MAX * np.sin(0.3 * k + np.arange(3))
+        a = u + w
+        x = np.concatenate((x[:3] + DT * x[3:] + 0.5 * DT * DT * a, x[3:] + DT * a))
+        u_prev = u
+    return np.array(truth), np.array(meas), np.array(est)
+
+
+def test_kalman_filter_reduces_the_error_variance_of_a_noisy_state_at_steady_state() -> None:
+    sq, sv = 0.01, 0.1
+    model = accel_disturbance_model(DT, sq, sv, 0.01 * U_MAX, 0.01 * U_MAX)
+    kf = KalmanFilter(model, np.repeat([1.0, 1.0, 0.1], 3))
+    truth, meas, est = _simulate_filter(kf, 400, (sq, sv), np.zeros(3), seed=1)
+    raw_var = np.var((meas - truth)[100:], axis=0)
+    kf_var = np.var((est - truth)[100:], axis=0)
+    # q: several times better than the encoder reading; qd: the model does most of the work
+    assert np.all(kf_var[:3] < 0.5 * raw_var[:3]), (kf_var, raw_var)
+    assert np.all(kf_var[3:] < 0.1 * raw_var[3:]), (kf_var, raw_var)
+    # and the covariance the filter believes is of the right size (consistent to a factor 3)
+    p_q = np.diag(kf.P)[kf.indices("q")]
+    assert np.all(kf_var[:3] < 3 * p_q) and np.all(p_q < 3 * kf_var[:3])
+
+
+def test_kalman_filter_estimates_a_constant_input_disturbance() -> None:
+    w = np.array([-0.02, 0.01, -0.15])
+    model = accel_disturbance_model(DT, 0.001, 0.01, 0.001, 0.01 * U_MAX)
+    kf = KalmanFilter(model, np.repeat([1.0, 1.0, 1.0], 3))
+    _simulate_filter(kf, 300, (0.001, 0.01), w, seed=2)
+    np.testing.assert_allclose(kf.x[kf.indices("w")], w, atol=0.1 * np.abs(w).max())
+
+
+def test_disturbance_models_are_observable_and_a_position_offset_is_not() -> None:
+    assert accel_disturbance_model(DT, 0.01, 0.1, 0.01, 0.01).observable()
+    assert accel_disturbance_model(DT, 0.01, 0.1, 0.01, 0.01, velocity_bias=True).observable()
+    # the same joint with a constant offset on the *measured position* (q_meas = q + d): unobservable
+    a = np.array([[1.0, DT, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    c = np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+    m = LinearModel(a, np.zeros((3, 1)), c, np.eye(3), np.eye(2), ("q0", "qd0", "d0"))
+    assert not m.observable()
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.floats(1e-3, 0.1), st.floats(1e-3, 1.0), st.floats(0.0, 0.5), st.floats(0.0, 0.5))
+def test_filter_covariance_stays_symmetric_positive_definite(
+    sq: float, sv: float, sa: float, sw: float
+) -> None:
+    kf = KalmanFilter(accel_disturbance_model(DT, sq, sv, sa, sw))
+    rng = np.random.default_rng(0)
+    kf.initialize(rng.normal(size=6))
+    for _ in range(30):
+        kf.predict(rng.normal(size=3))
+        kf.update(rng.normal(size=6))
+    np.testing.assert_allclose(kf.P, kf.P.T, atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(kf.P) > 0)
+
+
+def test_bad_filter_inputs_raise() -> None:
+    with pytest.raises(ValueError, match="dt"):
+        accel_disturbance_model(0.0, 0.01, 0.1, 0.01, 0.01)
+    with pytest.raises(ValueError, match="sigma_q"):
+        accel_disturbance_model(DT, -1.0, 0.1, 0.01, 0.01)
+    kf = KalmanFilter(accel_disturbance_model(DT, 0.01, 0.1, 0.01, 0.01))
+    with pytest.raises(ValueError, match="measurement"):
+        kf.initialize(np.zeros(5))
+    kf.initialize(np.zeros(6))
+    before = kf.x.copy()
+    with pytest.raises(ValueError, match="u must"):
+        kf.predict([np.nan, 0.0, 0.0])
+    np.testing.assert_array_equal(kf.x, before)  # state left intact
+    with pytest.raises(ValueError, match="u_prev"):
+        kf.step(None, np.zeros(6))
+
+
+class ConstantBias(BackendDecorator):
+    """The accel plant receives u + w (a constant input disturbance, e.g. an uncompensated load)."""
+
+    def __init__(self, inner: Any, w: np.ndarray) -> None:
+        super().__init__(inner)
+        self.w = np.asarray(w, dtype=float)
+
+    def step(self, u: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        return super().step(np.asarray(u, dtype=float) + self.w)
+
+
+def _biased_env(w: np.ndarray) -> gym.Env:
+    def backend(cfg: EnvConfig) -> Any:
+        return ConstantBias(SimBackend(cfg.params, cfg.dynamics, cfg.dt, cfg.substeps), w)
+
+    return gym.make("ReachBoom-v0", gravity="mars", backend=backend, max_episode_steps=400)
+
+
+def _final_error(env: gym.Env, policy: Any, steps: int = 300) -> float:
+    obs, _ = env.reset(seed=4, options={"init_q": [0.1, -0.2, 0.6], "goal_q": [0.3, -0.5, 1.0]})
+    policy.reset()
+    for _ in range(steps):
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+    return float(info["distance"])
+
+
+def test_offset_free_compensation_removes_a_constant_bias_steady_state_error() -> None:
+    w = np.array([-0.03, 0.03, -0.25])  # 40 % / 50 % of the limits
+    env = _biased_env(w)
+
+    def pd() -> PDPolicy:
+        return PDPolicy.from_env(env, saturate=True)
+
+    plain = _final_error(env, pd())
+    filtered = _final_error(env, EstimatingPolicy.from_env(env, pd(), compensate=False))
+    offset_free = _final_error(env, EstimatingPolicy.from_env(env, pd()))
+    # PD alone (and PD behind a plain filter) settles where its gain balances the bias (5 cm) ...
+    assert plain > 0.04 and filtered > 0.04, (plain, filtered)
+    # ... the estimated disturbance, compensated, removes the offset
+    assert offset_free < 0.002, offset_free
+
+
+def test_wrapper_never_exceeds_the_limits_and_reports_its_estimate() -> None:
+    env = _biased_env(np.array([-0.05, 0.05, -0.4]))
+    pol = EstimatingPolicy.from_env(env, PDPolicy.from_env(env))  # the raw PD asks for too much
+    obs, _ = env.reset(seed=1)
+    for _ in range(50):
+        a = pol.predict(obs)[0]
+        assert np.all(np.abs(a) <= U_MAX + 1e-12)
+        obs, _, term, _, info = env.step(a)
+        assert not info["clipped"]
+        if term:
+            break
+    assert set(pol.last_info) >= {"x_hat", "w_hat"}
+
+
+def test_wrapper_resets_its_filter_and_the_inner_policy() -> None:
+    env = gym.make("ReachBoom-v0", gravity="mars")
+    inner = MPCPolicy.from_env(env)
+    pol = EstimatingPolicy.from_env(env, inner)
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(pol.predict(obs)[0])
+    kf = pol._filters[0]
+    assert kf.initialized and np.any(kf.x[pol.iw] != 0) and inner._mem
+    pol.reset()
+    assert not pol._filters and not inner._mem
+    obs, _ = env.reset(seed=1)
+    pol.predict(obs)
+    z = pol.last_estimate[0]
+    # the new episode starts from its own first measurement, with no disturbance carried over
+    np.testing.assert_allclose(z[pol.iq], obs[OBS_SLICES["q"]], atol=1e-6)
+    np.testing.assert_array_equal(z[pol.iw], 0.0)
+    # episode_start resets one row of a batch (SB3's convention) and leaves the others
+    batch = np.stack([obs, obs])
+    pol.predict(batch)
+    pol.predict(batch)
+    f0, f1 = pol._filters[0], pol._filters[1]
+    pol.predict(batch, episode_start=np.array([True, False]))
+    assert pol._filters[0] is not f0 and np.array_equal(pol.last_estimate[0][pol.iw], np.zeros(3))
+    assert pol._filters[1] is f1
+
+
+def test_estimate_is_projected_into_the_joint_range() -> None:
+    env = gym.make("ReachBoom-v0", gravity="mars")
+    pol = EstimatingPolicy.from_env(env, PDPolicy.from_env(env, saturate=True))
+    obs, _ = env.reset(seed=0)  # the boom starts retracted at its stop d_min
+    bad = obs.copy()
+    d_min = env.unwrapped.config.params.q_min[2]
+    bad[OBS_SLICES["q"].start + 2] = d_min - 0.01  # a noisy reading beyond the stop ...
+    bad[OBS_SLICES["qd"].start + 2] = -0.05  # ... moving out of it
+    pol.predict(bad)
+    z = pol.last_estimate[0]
+    assert z[pol.iq[2]] == pytest.approx(d_min) and z[pol.iqd[2]] == 0.0
+
+
+def test_registry_entries_and_bad_wrapper_inputs() -> None:
+    env = gym.make("ReachBoom-v0", gravity="mars")
+    robust, kf_only = make_policy("mpc_robust", env), make_policy("mpc_kf", env)
+    assert isinstance(robust, EstimatingPolicy) and robust.compensate
+    assert isinstance(kf_only, EstimatingPolicy) and not kf_only.compensate
+    assert isinstance(robust.inner, MPCPolicy)
+    with pytest.raises(ValueError, match="accel"):
+        EstimatingPolicy.from_env(gym.make("ReachBoomTorque-v0"), PDPolicy.from_env(env))
+    with pytest.raises(ValueError, match="predict"):
+        EstimatingPolicy.for_accel(object(), DT, U_MAX)
+    with pytest.raises(ValueError, match="u_max"):
+        EstimatingPolicy.for_accel(PDPolicy.from_env(env), DT, [1.0, -1.0, 1.0])
+    with pytest.raises(ValueError, match="q_range"):
+        EstimatingPolicy.for_accel(PDPolicy.from_env(env), DT, U_MAX, q_range=([0, 0, 1], [0, 0, 0]))
