@@ -169,7 +169,7 @@ class KalmanFilter:
         """Start from measurement y (p,): measured states at y (least squares), the rest at 0."""
         y = self._measurement(y)
         m = self.model
-        self.x = np.linalg.lstsq(m.C, y, rcond=None)[0]
+        self.x = np.asarray(np.linalg.lstsq(m.C, y, rcond=None)[0], dtype=np.float64)
         p = np.diag(self.initial_std**2)
         measured = np.any(m.C != 0, axis=0)
         # measured states: the measurement's variance (a pure-state column of C) instead of the prior
@@ -349,7 +349,7 @@ class EstimatingPolicy(BasePolicy):
         return cls(inner, lambda: KalmanFilter(model, std), u_max, compensate, q_range, w_bound)
 
     @classmethod
-    def from_env(cls, env: Any, inner: Any = None, **kwargs: Any) -> EstimatingPolicy:  # type: ignore[override]
+    def from_env(cls, env: Any, inner: Any = None, **kwargs: Any) -> EstimatingPolicy:
         """The accel-model wrapper around ``inner`` with the env's period, limits and joint range.
 
         Raises:
