@@ -200,7 +200,7 @@ def test_estimate_is_projected_into_the_joint_range() -> None:
     pol = EstimatingPolicy.from_env(env, PDPolicy.from_env(env, saturate=True))
     obs, _ = env.reset(seed=0)  # the boom starts retracted at its stop d_min
     bad = obs.copy()
-    d_min = env.unwrapped.config.params  # type: ignore[attr-defined].q_min[2]
+    d_min = env.unwrapped.config.params.q_min[2]  # type: ignore[attr-defined]
     bad[OBS_SLICES["q"].start + 2] = d_min - 0.01  # a noisy reading beyond the stop ...
     bad[OBS_SLICES["qd"].start + 2] = -0.05  # ... moving out of it
     pol.predict(bad)
