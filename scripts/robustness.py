@@ -12,7 +12,9 @@ arrive; running the same command again resumes (``--fresh`` starts over). Learne
 ``--learned PATH`` (repeatable), or ``learned:NAME`` in ``--policies`` (the default set has the shipped
 ``learned:distilled_mpc`` and ``learned:ppo``).
 
-Besides the default grid (the envelope) the study runs the breaking-point *stress grid* for
+It writes ``robustness.json``, ``robustness.md`` (every metric) and ``robustness_summary.md`` (the
+compact tables spliced into README.md by ``scripts/update_readme.py``) to ``--out-dir``. Besides the
+default grid (the envelope) the study runs the breaking-point *stress grid* for
 ``--stress-policies`` (default: the SCP-MPC variants among ``--policies``); ``--no-stress`` skips it,
 and so does ``--levels`` (one set of levels for every chosen perturbation).
 """
@@ -94,6 +96,12 @@ def main(argv: list[str] | None = None) -> int:
         "--cells", type=Path, default=None, help="JSONL of cells (default <out-dir>/robustness_cells.jsonl)"
     )
     ap.add_argument("--fig-dir", type=Path, default=Path("docs/figures"))
+    ap.add_argument(
+        "--summary-root",
+        type=Path,
+        default=Path("."),
+        help="folder the summary's links are relative to (README.md's; default .)",
+    )
     ap.add_argument("--fresh", action="store_true", help="discard finished cells and start over")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
@@ -109,7 +117,14 @@ def main(argv: list[str] | None = None) -> int:
         cfg, cells_path, workers=args.workers, ray_address=args.ray_address, progress=not args.no_progress
     )
     wall = time.perf_counter() - t0
-    paths = study.write(args.out_dir / "robustness.json", args.out_dir / "robustness.md", args.fig_dir, wall)
+    paths = study.write(
+        args.out_dir / "robustness.json",
+        args.out_dir / "robustness.md",
+        args.fig_dir,
+        wall,
+        summary_path=args.out_dir / "robustness_summary.md",
+        summary_root=args.summary_root,
+    )
     print(f"{'perturbation':<18}{'level':>8}  " + "  ".join(f"{p[:16]:>16}" for p in cfg.policies))
     keys = sorted({(r["perturbation"], r["level"]) for r in study.rows}, key=lambda k: (k[0] != "nominal", k))
     for name, lv in keys:

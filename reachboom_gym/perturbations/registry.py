@@ -268,10 +268,11 @@ PERTURBATIONS: dict[str, Perturbation] = {
             backend=_hysteresis,
             wrapper=_encoder,
             stress_levels=(2.0, 3.0),
-            envelope_note="as for hysteresis (level 2 was in the envelope until this study). Beyond "
-            "level 1 the reading error exceeds the 3 cm tolerance over much of the stroke, and a constant "
-            "offset on a measured position is unobservable from that measurement: only a tip or length "
-            "sensor (or a direction-aware calibration) can fix it, not an estimator",
+            envelope_note="as for hysteresis (level 2 was in the envelope until this study). The "
+            "reading error is up to the band's half-width: 3.1-4.3 cm over 78 % of the stroke at level 1, "
+            "twice that at 2, against the 3 cm success radius; a constant offset on a measured position is "
+            "unobservable from that measurement (policies.estimation), so only a tip or length sensor or a "
+            "direction-aware calibration can remove it, not a state estimator",
         ),
         Perturbation(
             "push",

@@ -127,5 +127,7 @@ def test_script_runs_the_stress_grid_for_the_mpc_policies(tmp_path: Path, capsys
     assert {c["policy"] for c in stress} == {"mpc_robust"} and {c["level"] for c in stress} == {0.1, 0.3}
     assert data["config"]["stress_policies"] == ["mpc_robust"]
     assert (tmp_path / "fig" / "robustness_breaking_points.png").exists()
+    summary = (tmp_path / "robustness_summary.md").read_text()
+    assert "### Target: SCP-MPC" in summary and "| mpc_robust |" in summary and "robustness.md" in summary
     assert script.main(argv + ["--no-stress", "--cells", str(tmp_path / "other.jsonl")]) == 0
     assert "8 cells" in capsys.readouterr().out

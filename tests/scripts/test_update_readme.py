@@ -32,6 +32,6 @@ def test_readme_is_in_sync_with_generated_results() -> None:
     assert "warning" not in out.stderr, out.stderr
 
 
-@pytest.mark.parametrize("block", ["benchmark"])
+@pytest.mark.parametrize("block", ["benchmark", "robustness_summary"])
 def test_readme_has_results_blocks(block: str) -> None:
     assert f"<!-- results:{block} -->" in (ROOT / "README.md").read_text()
