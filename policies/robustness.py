@@ -639,7 +639,9 @@ def _md_header(study: StudyResult, wall_time_s: float | None) -> list[str]:
         f"CVaR{cfg.cvar_alpha:.0%} final error = mean final end-effector error of the worst {worst} episodes.",  # noqa: E501
         "",
     ]
-    if wall_time_s is not None:
+    if wall_time_s is not None and study.computed == 0:
+        lines += ["Re-written from the finished cell file (no cell recomputed); the runs' wall times:", ""]
+    elif wall_time_s is not None:
         done = len(study.rows) if study.computed is None else study.computed
         cell_s = sum(float(r.get("elapsed_s") or 0.0) for r in study.rows)
         lines += [
