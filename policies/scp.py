@@ -157,6 +157,7 @@ class ScpConfig:
     speed_limits: bool | None = None
     virtual_control: bool | None = None
     virtual_control_weight: float = 10.0
+    slack_weight: float | None = None
     virtual_control_tol: float = 1e-6
     initial_guess: str | None = None
     solver: str = "piqp"
@@ -166,6 +167,7 @@ class ScpConfig:
     final_rollout: bool | None = None
     input_trust_scaling: bool = True
     feedback_tol: float = 1e-2
+    soft_state_bounds: bool | None = None
     limit_margin: float = 1e-6
     stop_when_exact: bool = True
 
@@ -237,6 +239,12 @@ class ScpConfig:
             initial_guess=self.initial_guess or ("inverse_dynamics" if t else "rollout"),
             feedback_rollout=t if self.feedback_rollout is None else self.feedback_rollout,
             final_rollout=t if self.final_rollout is None else self.final_rollout,
+            soft_state_bounds=(
+                (t if self.feedback_rollout is None else self.feedback_rollout)
+                and (t if self.virtual_control is None else self.virtual_control)
+                if self.soft_state_bounds is None
+                else self.soft_state_bounds
+            ),
             solver_eps=self.solver_eps or (1e-6 if self.solver == "osqp" else 1e-9),
         )
 
@@ -351,6 +359,8 @@ class SCPPlanner:
         self._qp: SparseScpQP | None = None
         self._ref: Any = None  # cvxpy reference subproblem, built on first use
         self.last_qp_solution: FloatArray | None = None
+        self.last_trace: list[dict[str, float]] = []
+        self._slack_weight = float(c.virtual_control_weight if c.slack_weight is None else c.slack_weight)
 
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> SCPPlanner:
@@ -559,7 +569,7 @@ class SCPPlanner:
         return float(np.sum(self._wcur * (xs - x_goal) ** 2) + np.sum(self._r * us**2))
 
     def _penalized_cost(self, xs: FloatArray, us: FloatArray, x_goal: FloatArray) -> float:
-        lam = self.config.virtual_control_weight
+        lam, lam_s = self.config.virtual_control_weight, self._slack_weight
         if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
             return float("inf")  # a diverged rollout: rejected by the ratio test
         j = self._cost(xs, us, x_goal)
@@ -567,10 +577,10 @@ class SCPPlanner:
             j += lam * float(np.sum(np.abs(self.dynamics_defect(xs, us))))
         if self.config.constraints:
             g = self._eval_constraints(xs, us)[0]
-            j += lam * float(np.sum(np.maximum(g, 0.0)))
-        if self.config.feedback_rollout:  # a rollout may leave the state bounds the QP enforced
+            j += lam_s * float(np.sum(np.maximum(g, 0.0)))
+        if self.config.feedback_rollout or self.config.soft_state_bounds:  # a rollout may leave them
             over = np.maximum(xs[1:] - self._xlim[1], 0.0) + np.maximum(self._xlim[0] - xs[1:], 0.0)
-            j += lam * float(np.sum(over))
+            j += lam_s * float(np.sum(over))
         return j if np.isfinite(j) else float("inf")  # a diverged rollout is rejected by the ratio test
 
     # ----------------------------------------------------------------- subproblem
@@ -605,15 +615,53 @@ class SCPPlanner:
         self._hdiag, self._wx = hd, wx
 
     def _bounds(self, xs: FloatArray, us: FloatArray, radius: float) -> tuple[FloatArray, FloatArray]:
-        xc = np.clip(xs, self._xmin, self._xmax)  # trust-region centre inside the limits
         uc = np.clip(us, -self._ubound, self._ubound)
-        xlo = np.maximum(xc - radius, self._xmin)
-        xhi = np.minimum(xc + radius, self._xmax)
+        if self.config.soft_state_bounds:
+            # the side of each state limit nearer the iterate is a soft row (see _soft_bound_rows); the
+            # far side stays a hard bound, centred on the unclipped iterate
+            upper = self._soft_upper(xs)
+            xlo = np.where(upper, np.maximum(xs - radius, self._xmin), xs - radius)
+            xhi = np.where(upper, xs + radius, np.minimum(xs + radius, self._xmax))
+        else:
+            xc = np.clip(xs, self._xmin, self._xmax)  # trust-region centre inside the limits
+            xlo = np.maximum(xc - radius, self._xmin)
+            xhi = np.minimum(xc + radius, self._xmax)
         xlo[0], xhi[0] = -np.inf, np.inf  # x_0 is pinned by an equality row
         ru = radius * self._input_trust_scale(xs)
         ulo = np.maximum(uc - ru, -self._ubound)
         uhi = np.minimum(uc + ru, self._ubound)
         return np.concatenate((xlo.ravel(), ulo.ravel())), np.concatenate((xhi.ravel(), uhi.ravel()))
+
+    def _trust_step(self, xs: FloatArray, us: FloatArray, xn: FloatArray, un: FloatArray) -> float:
+        """Infinity norm of a subproblem step in trust-region units (inputs divided by their scale)."""
+        du = np.abs(un - us) / self._input_trust_scale(xs)
+        return max(float(np.max(np.abs(xn[1:] - xs[1:]))), float(np.max(du)))
+
+    def _soft_upper(self, xs: FloatArray) -> NDArray[np.bool_]:
+        """(N+1, 6): True where the iterate is nearer the upper state limit (whose row is then soft)."""
+        mid = np.where(np.isfinite(self._xmin) & np.isfinite(self._xmax), 0.5 * (self._xmin + self._xmax), 0.0)
+        return np.broadcast_to(xs >= mid, xs.shape)
+
+    def _soft_bound_rows(self, xs: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The state limits as L1-penalized rows g = x_i - x_max or x_min - x_i <= 0 (``soft_state_bounds``).
+
+        One row per state component and stage (N+1, 6): the side of the limit the iterate is nearer.
+        With feedback rollouts an iterate can sit a little beyond a speed limit the QP enforced (the
+        LQR feedback does not know the limits); as hard QP bounds the subproblem then had to jump back
+        inside with virtual control, its model cost charged nothing for the violation the merit charges,
+        and the ratio test rejected every step however small (measured: trust-region collapse on
+        earth). Soft rows with the merit's own penalty make the model agree with the merit at the
+        iterate, as SCvx needs. Infinite limits give an inactive row (g = -1e9).
+        """
+        upper = self._soft_upper(xs)
+        lim = np.where(upper, self._xmax, self._xmin)
+        sign = np.where(upper, 1.0, -1.0)
+        g = np.where(np.isfinite(lim), sign * (xs - np.where(np.isfinite(lim), lim, 0.0)), -1e9)
+        n1 = xs.shape[0]
+        gx = np.zeros((n1, 6, 6))
+        idx = np.arange(6)
+        gx[:, idx, idx] = np.where(np.isfinite(lim), sign, 0.0)
+        return g, gx, np.zeros((n1, 6, 3))
 
     def _input_trust_scale(self, xs: FloatArray) -> FloatArray | float:
         """Per-input trust-region scale (N, 3): M_ii(q_k) / dt for torque models (``input_trust_scaling``).
@@ -643,9 +691,13 @@ class SCPPlanner:
         """
         c = self.config
         lam = c.virtual_control_weight if weight is None else float(weight)
+        lam_s = self._slack_weight if weight is None else float(weight)
         a, b, cc = self._linearize(xs, us)
         self._last_ab = (a, b)
         g, gx, gu = self._eval_constraints(xs, us)
+        if c.soft_state_bounds:
+            gb, gbx, gbu = self._soft_bound_rows(xs)
+            g, gx, gu = np.concatenate((g, gb), 1), np.concatenate((gx, gbx), 1), np.concatenate((gu, gbu), 1)
         m = g.shape[1]
         ue = np.vstack((us, us[-1:]))
         rhs = -g + np.einsum("kmi,ki->km", gx, xs) + np.einsum("kmi,ki->km", gu, ue)
@@ -656,6 +708,7 @@ class SCPPlanner:
             if self._ref is None or self._ref.m != m:
                 self._ref = CvxpySubproblem(c, m, rebuild=c.solver == "cvxpy_rebuild")
             st, xn, un, vn, t = self._ref.solve(a, b, cc, x0, x_goal, gx, gu, rhs, lo, hi, self._wcur)
+            penalty = lam * vn
         else:
             qp = self._ensure_qp(m)
             # unknowns are deviations from the goal, dx_k = x_k - x_g: the QP's objective is then J
@@ -668,7 +721,7 @@ class SCPPlanner:
             if qp.nv:
                 h[qp.ivp : qp.is_] = lam
             if qp.ns:
-                h[qp.is_ :] = lam
+                h[qp.is_ :] = lam_s
             hd = self._hdiag.copy()
             hd[: qp.nx] = 2 * self._wcur.ravel()
             qp.set_cost(hd, h)
@@ -682,11 +735,12 @@ class SCPPlanner:
             self.last_qp_solution = z
             xn = z[: qp.nx].reshape(c.N + 1, 6) + x_goal
             un = z[qp.iu : qp.iu + qp.nu].reshape(c.N, 3)
-            vn = float(np.sum(z[qp.ivp : qp.is_])) + float(np.sum(z[qp.is_ :]))
+            v_sum, s_sum = float(np.sum(z[qp.ivp : qp.is_])), float(np.sum(z[qp.is_ :]))
+            vn, penalty = v_sum + s_sum, lam * v_sum + lam_s * s_sum
         if st != "solved":
             return st, xs, us, float("nan"), float("nan"), t
         xn[0] = x0  # pinned by an equality; remove the solver's round-off
-        lin = self._cost(xn, un, x_goal) + lam * vn
+        lin = self._cost(xn, un, x_goal) + penalty
         return st, xn, un, lin, vn, t
 
     def _plan_args(
@@ -805,6 +859,7 @@ class SCPPlanner:
         status, message = "max_iterations", f"stopped after {iters_cap} iterations"
         gap = 0.0
         it = 0
+        self.last_trace = []
         while it < iters_cap:
             it += 1
             radii.append(radius)
@@ -815,6 +870,7 @@ class SCPPlanner:
                 status = "infeasible" if st == "infeasible" else "failed"
                 message = f"subproblem {it} {st} (trust radius {radius:g})"
                 break
+            step_tr = self._trust_step(xs, us, xn, un)
             xn, un, gap = self._feasible_candidate(xn, un, x0)
             step = max(float(np.max(np.abs(xn - xs))), float(np.max(np.abs(un - us))))
             j_new = self._cost(xn, un, x_goal)
@@ -826,8 +882,13 @@ class SCPPlanner:
                     ratio = 1.0  # model predicts no decrease: at a stationary point
                 else:
                     ratio = actual / predicted
-                if ratio < c.rho0:  # reject, shrink
-                    radius = max(radius / 2.0, c.trust_radius_min * 0.999)
+                self.last_trace.append(
+                    {"it": it, "radius": r_used, "ratio": ratio, "j": j_new, "j_pen": j_pen_new,
+                     "pred": predicted, "act": actual, "vn": vn, "step": step, "gap": gap}
+                )
+                if ratio < c.rho0:  # reject, shrink (below the step taken: a radius the step did not
+                    # reach would return the same step again)
+                    radius = max(min(radius, step_tr) / 2.0, c.trust_radius_min * 0.999)
                     if radius < c.trust_radius_min:
                         status, message = "failed", f"trust region collapsed below {c.trust_radius_min:g}"
                         break

@@ -92,14 +92,20 @@ def plan_case(planner: Any, x0: FloatArray, xg: FloatArray) -> dict[str, Any]:
     t0 = time.perf_counter()
     res = planner.plan(x0, xg, initial=inverse_dynamics_guess(planner, x0, xg), max_iterations=FIRST_TRY)
     iterations = res.iterations
-    if res.status != "converged":  # second start: the gravity-compensating rollout guess
+    if res.status != "converged" and iterations < MAX_ITERATIONS:  # second start: gravity-hold guess
         res = planner.plan(
             x0, xg, initial=gravity_hold_guess(planner, x0), max_iterations=MAX_ITERATIONS - iterations
         )
         iterations += res.iterations
     elapsed = time.perf_counter() - t0
-    xs = rollout(x0, res.inputs, c.dt, c.params, c.dynamics, c.substeps)
-    resim = float(np.max(np.abs(xs[-1, :3] - res.states[-1, :3])))
+    try:
+        with np.errstate(all="ignore"):
+            xs = rollout(x0, res.inputs, c.dt, c.params, c.dynamics, c.substeps)
+        resim = float(np.max(np.abs(xs[-1, :3] - res.states[-1, :3])))
+    except ValueError:  # an unconverged plan's inputs can drive the model through a singular state
+        resim = float("inf")
+    if not np.isfinite(resim):
+        resim = float("inf")
     ok = bool(res.status == "converged" and resim <= RESIM_TOL)
     return {
         "x0": x0.tolist(),
