@@ -168,6 +168,7 @@ class ScpConfig:
     input_trust_scaling: bool = True
     feedback_tol: float = 1e-2
     soft_state_bounds: bool | None = None
+    rollout_margin: float = 1e-3
     limit_margin: float = 1e-6
     stop_when_exact: bool = True
 
@@ -347,11 +348,13 @@ class SCPPlanner:
         xmin = np.concatenate((prm.q_min, -np.asarray(prm.qd_max) if c.speed_limits else np.full(3, -np.inf)))
         xmax = np.concatenate((prm.q_max, np.asarray(prm.qd_max) if c.speed_limits else np.full(3, np.inf)))
         shrink = 1.0 - c.limit_margin
+        # with rollouts the QP's state limits sit a little inside the true ones (``rollout_margin``)
+        x_shrink = 1.0 - max(c.limit_margin, c.rollout_margin if c.soft_state_bounds else 0.0)
         finite = np.isfinite(xmin) & np.isfinite(xmax)
         lo_f, hi_f = np.where(finite, xmin, 0.0), np.where(finite, xmax, 0.0)
         mid, half = 0.5 * (lo_f + hi_f), 0.5 * (hi_f - lo_f)
-        self._xmin = np.where(finite, mid - shrink * half, xmin)
-        self._xmax = np.where(finite, mid + shrink * half, xmax)
+        self._xmin = np.where(finite, mid - x_shrink * half, xmin)
+        self._xmax = np.where(finite, mid + x_shrink * half, xmax)
         self._xlim = (xmin, xmax)  # the true state limits (the merit charges only their violation)
         self._ubound = shrink * self._umax  # the QP's actuator bound
         self._wcur = self.stage_weights(None)  # state weights (N+1, 6) of the current plan call
