@@ -35,7 +35,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from policies.qp import QP_SOLVERS, SparseScpQP
+from policies.qp import QP_SOLVERS, SparseScpQP, _Pattern
 from reachboom_gym.config import EnvConfig
 from reachboom_gym.model import (
     BoomParams,
@@ -151,7 +151,10 @@ class ScpConfig:
     rho0: float = 0.0
     rho1: float = 0.25
     rho2: float = 0.7
+    trust_grow: float = 2.0
+    trust_shrink: float = 0.5
     cost_tol: float = 1e-6
+    stationarity_tol: float = 1e-4
     step_tol: float = 1e-6
     max_iterations: int = 50
     speed_limits: bool | None = None
@@ -169,6 +172,7 @@ class ScpConfig:
     feedback_tol: float = 1e-2
     soft_state_bounds: bool | None = None
     rollout_margin: float = 1e-3
+    second_order: bool | None = None
     limit_margin: float = 1e-6
     stop_when_exact: bool = True
 
@@ -240,6 +244,11 @@ class ScpConfig:
             initial_guess=self.initial_guess or ("inverse_dynamics" if t else "rollout"),
             feedback_rollout=t if self.feedback_rollout is None else self.feedback_rollout,
             final_rollout=t if self.final_rollout is None else self.final_rollout,
+            second_order=(
+                (t if self.feedback_rollout is None else self.feedback_rollout) and self.solver == "piqp"
+                if self.second_order is None
+                else self.second_order
+            ),
             soft_state_bounds=(
                 (t if self.feedback_rollout is None else self.feedback_rollout)
                 and (t if self.virtual_control is None else self.virtual_control)
@@ -595,7 +604,8 @@ class SCPPlanner:
                 a_mask, b_mask = a != 0, b != 0
             else:
                 a_mask, b_mask = np.ones((6, 6), bool), np.ones((6, 3), bool)
-            self._qp = SparseScpQP(
+            cls = _BlockHessianQP if c.second_order else SparseScpQP
+            self._qp = cls(
                 c.N,
                 m,
                 bool(c.virtual_control),
@@ -607,6 +617,43 @@ class SCPPlanner:
             )
             self._set_static_cost(self._qp)
         return self._qp
+
+    def _lagrangian_hessian(self, xs: FloatArray, us: FloatArray, a: FloatArray, x_goal: FloatArray) -> FloatArray:
+        """Stage blocks (N, 9, 9) of the Lagrangian's curvature sum_i lambda_{k+1,i} d2 f_d,i / dz_k^2, made PSD.
+
+        z_k = (x_k, u_k). The multipliers lambda are the previous subproblem's duals of its dynamics rows
+        (bounded by the virtual-control weight; an open-loop costate recursion would blow up on the
+        unstable loaded boom, measured 1e7 on earth), none on the first subproblem; the second
+        derivatives of the RK4 map come from forward differences of its exact Jacobians (one batched
+        :func:`linearize` call). Each block is projected onto the PSD cone (negative eigenvalues set to
+        zero), so the subproblem stays convex. ``second_order``: without this term the convex model
+        misses the curvature that the gravity-loaded dynamics add, and the SCvx ratio settles near 0.5
+        at a small radius (measured: J falling ~0.5 % per iteration in the earth suite's tail).
+        """
+        c = self.config
+        n = c.N
+        qp = self._qp
+        y = getattr(qp, "last_y", None)
+        if y is None or y.shape != (6 * (n + 1),) or not np.all(np.isfinite(y)):
+            return np.zeros((n, 9, 9))  # no multipliers yet (first subproblem): first order
+        lam = np.zeros((n + 1, 6))
+        lam[1:] = -y[6:].reshape(n, 6)  # PIQP's y of the rows x_{k+1} - A x_k - B u_k - v = c
+        z = np.concatenate((xs[:-1], us), axis=1)  # (N, 9)
+        eps = 1e-6 * np.maximum(1.0, np.abs(z))  # (N, 9)
+        zp = np.repeat(z[:, None, :], 9, axis=1)  # (N, 9 perturbations, 9)
+        idx = np.arange(9)
+        zp[:, idx, idx] += eps
+        ap, bp, _ = linearize(zp[..., :6].reshape(-1, 6), zp[..., 6:].reshape(-1, 3), c.dt, c.params,
+                              c.dynamics, c.substeps)  # fmt: skip
+        jp = np.concatenate((ap, bp), axis=2).reshape(n, 9, 6, 9)  # [k, j, row, col]
+        _, b0 = self._last_ab
+        j0 = np.concatenate((a, b0), axis=2)  # (N, 6, 9)
+        g0 = np.einsum("kr,krc->kc", lam[1:], j0)  # (N, 9)
+        gp = np.einsum("kr,kjrc->kjc", lam[1:], jp)  # (N, 9, 9)
+        hess = (gp - g0[:, None, :]) / eps[:, :, None]
+        hess = 0.5 * (hess + np.swapaxes(hess, 1, 2))
+        ev, vec = np.linalg.eigh(hess)
+        return np.einsum("kij,kj,klj->kil", vec, np.maximum(ev, 0.0), vec)
 
     def _set_static_cost(self, qp: SparseScpQP) -> None:
         c = self.config
@@ -727,7 +774,16 @@ class SCPPlanner:
                 h[qp.is_ :] = lam_s
             hd = self._hdiag.copy()
             hd[: qp.nx] = 2 * self._wcur.ravel()
-            qp.set_cost(hd, h)
+            if isinstance(qp, _BlockHessianQP):
+                hess = self._lagrangian_hessian(xs, us, a, x_goal)
+                zbar = np.concatenate((xs[:-1] - x_goal, us), axis=1)  # (N, 9), QP coordinates
+                hz = np.einsum("kij,kj->ki", hess, zbar)
+                h[: qp.nx - 6] -= hz[:, :6].ravel()
+                h[qp.iu : qp.iu + qp.nu] -= hz[:, 6:].ravel()
+                qp.set_block_cost(hd, hess, h)
+            else:
+                hess = None
+                qp.set_cost(hd, h)
             qp.set_bounds(lo - shift, hi - shift)
             warm = self.last_qp_solution if c.solver == "osqp" else None
             sol = qp.solve(warm if warm is not None and warm.shape == (qp.n,) else None)
@@ -744,6 +800,9 @@ class SCPPlanner:
             return st, xs, us, float("nan"), float("nan"), t
         xn[0] = x0  # pinned by an equality; remove the solver's round-off
         lin = self._cost(xn, un, x_goal) + penalty
+        if c.solver not in ("cvxpy", "cvxpy_rebuild") and hess is not None:
+            dz = np.concatenate((xn[:-1] - xs[:-1], un - us), axis=1)
+            lin += 0.5 * float(np.einsum("ki,kij,kj->", dz, hess, dz))  # the model's curvature term
         return st, xn, un, lin, vn, t
 
     def _plan_args(
@@ -881,31 +940,44 @@ class SCPPlanner:
                 j_pen_new = self._penalized_cost(xn, un, x_goal)
                 predicted = j_pen - lin
                 actual = j_pen - j_pen_new
-                if predicted <= c.cost_tol * max(1.0, abs(j_pen)) * 1e-3:
-                    ratio = 1.0  # model predicts no decrease: at a stationary point
+                tiny = c.cost_tol * max(1.0, abs(j_pen)) * 1e-3
+                if predicted <= tiny:  # model predicts no decrease: at a stationary point (accept
+                    ratio = 1.0 if actual >= -tiny else -np.inf  # unless it got worse)
                 else:
                     ratio = actual / predicted
+                if not np.isfinite(ratio):
+                    ratio = -np.inf
                 self.last_trace.append(
                     {"it": it, "radius": r_used, "ratio": ratio, "j": j_new, "j_pen": j_pen_new,
                      "pred": predicted, "act": actual, "vn": vn, "step": step, "gap": gap}
                 )
                 if ratio < c.rho0:  # reject, shrink (below the step taken: a radius the step did not
                     # reach would return the same step again)
-                    radius = max(min(radius, step_tr) / 2.0, c.trust_radius_min * 0.999)
+                    radius = max(min(radius, step_tr) * c.trust_shrink, c.trust_radius_min * 0.999)
                     if radius < c.trust_radius_min:
                         status, message = "failed", f"trust region collapsed below {c.trust_radius_min:g}"
                         break
                     continue
                 if ratio < c.rho1:
-                    radius = max(radius / 2.0, c.trust_radius_min)
+                    radius = max(radius * c.trust_shrink, c.trust_radius_min)
                 elif ratio >= c.rho2:
-                    radius = min(radius * 2.0, c.trust_radius_max)
+                    radius = min(radius * c.trust_grow, c.trust_radius_max)
                 j_pen = j_pen_new
             xs, us, vnorm = xn, un, vn
             costs.append(j_new)
             clean = vnorm <= c.virtual_control_tol * c.N
+            if adaptive:  # the accepted iterate itself must be within the limits (a rollout may leave them)
+                clean = clean and j_pen - j_new <= self._slack_weight * c.virtual_control_tol * c.N
             moved_little = step < c.step_tol
             settled = np.isfinite(j_prev) and abs(j_new - j_prev) < c.cost_tol
+            if adaptive:
+                # SCvx stationarity: the convex model, its trust region inactive, predicts almost no
+                # decrease; and a small cost change only counts when the model agrees (not a small radius)
+                stationary = (
+                    predicted <= c.cost_tol + c.stationarity_tol * abs(j_pen)
+                    and step_tr < (1.0 - 1e-3) * r_used
+                )
+                settled = (settled and predicted < c.cost_tol) or stationary
             j_prev = j_new
             if clean and (settled or moved_little):
                 status, message = "converged", f"converged in {it} iterations"
@@ -962,3 +1034,51 @@ def _env_config(env: Any) -> EnvConfig:
     if not isinstance(cfg, EnvConfig):
         raise ValueError(f"from_env needs an env whose unwrapped.config is an EnvConfig, got {type(cfg)!r}")
     return cfg
+
+
+class _BlockHessianQP(SparseScpQP):
+    """:class:`policies.qp.SparseScpQP` with dense 9x9 Hessian blocks on each stage's (x_k, u_k).
+
+    The pattern (blocks for k < N plus the diagonal of every other unknown) is fixed at construction;
+    :meth:`set_block_cost` writes the diagonal weights plus the (N, 9, 9) curvature blocks.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        n = self.N
+        ks = np.arange(n)
+        self._blk = np.concatenate(
+            (self.ix + 6 * ks[:, None] + np.arange(6), self.iu + 3 * ks[:, None] + np.arange(3)), axis=1
+        )  # (N, 9) unknowns of stage k
+        rows = np.broadcast_to(self._blk[:, :, None], (n, 9, 9)).ravel()
+        cols = np.broadcast_to(self._blk[:, None, :], (n, 9, 9)).ravel()
+        covered = np.zeros(self.n, bool)
+        covered[self._blk.ravel()] = True
+        self._rest = np.flatnonzero(~covered)
+        self._hpat = _Pattern(np.concatenate((rows, self._rest)), np.concatenate((cols, self._rest)),
+                              (self.n, self.n))  # fmt: skip
+        self.H = self._hpat.matrix
+        self._hvals = np.zeros(rows.size + self._rest.size)
+        self.last_y: FloatArray | None = None  # equality duals of the last solved subproblem
+
+    def _solve_piqp(self) -> tuple[str, FloatArray, str, int]:
+        out = super()._solve_piqp()
+        y = np.array(self._solver.result.y, dtype=float)
+        self.last_y = y if out[0] == "solved" else None
+        return out
+
+    def set_cost(self, diag_h: FloatArray, h: FloatArray) -> None:
+        """Diagonal Hessian (n,) only (curvature blocks zero) and linear term (n,)."""
+        self.set_block_cost(diag_h, np.zeros((self.N, 9, 9)), h)
+
+    def set_block_cost(self, diag_h: FloatArray, blocks: FloatArray, h: FloatArray) -> None:
+        """Hessian = diag(diag_h) + the stage blocks (N, 9, 9); linear term h (n,)."""
+        blk = np.array(blocks, dtype=float)
+        idx = np.arange(9)
+        blk[:, idx, idx] += diag_h[self._blk]
+        nb = blk.size
+        self._hvals[:nb] = blk.ravel()
+        self._hvals[nb:] = diag_h[self._rest]
+        self._hpat.set(self._hvals)
+        self._cost_dirty = True
+        self.h[:] = h
