@@ -665,21 +665,24 @@ class SCPPlanner:
         self._hdiag, self._wx = hd, wx
 
     def _bounds(self, xs: FloatArray, us: FloatArray, radius: float) -> tuple[FloatArray, FloatArray]:
-        uc = np.clip(us, -self._ubound, self._ubound)
         if self.config.soft_state_bounds:
-            # the side of each state limit nearer the iterate is a soft row (see _soft_bound_rows); the
-            # far side stays a hard bound, centred on the unclipped iterate
-            upper = self._soft_upper(xs)
-            xlo = np.where(upper, np.maximum(xs - radius, self._xmin), xs - radius)
-            xhi = np.where(upper, xs + radius, np.minimum(xs + radius, self._xmax))
+            # the QP's (backed-off) limits, widened to contain the iterate so that the zero step is
+            # feasible (an iterate is a rollout and may sit a hair beyond them); the true limits are
+            # soft rows (see _soft_bound_rows), charged exactly like in the merit
+            xlo = np.maximum(xs - radius, np.minimum(self._xmin, xs))
+            xhi = np.minimum(xs + radius, np.maximum(self._xmax, xs))
+            ub = np.maximum(self._ubound, np.abs(us))
+            uc = us
         else:
+            ub = np.broadcast_to(self._ubound, us.shape)
+            uc = np.clip(us, -self._ubound, self._ubound)
             xc = np.clip(xs, self._xmin, self._xmax)  # trust-region centre inside the limits
             xlo = np.maximum(xc - radius, self._xmin)
             xhi = np.minimum(xc + radius, self._xmax)
         xlo[0], xhi[0] = -np.inf, np.inf  # x_0 is pinned by an equality row
         ru = radius * self._input_trust_scale(xs)
-        ulo = np.maximum(uc - ru, -self._ubound)
-        uhi = np.minimum(uc + ru, self._ubound)
+        ulo = np.maximum(uc - ru, -ub)
+        uhi = np.minimum(uc + ru, ub)
         return np.concatenate((xlo.ravel(), ulo.ravel())), np.concatenate((xhi.ravel(), uhi.ravel()))
 
     def _trust_step(self, xs: FloatArray, us: FloatArray, xn: FloatArray, un: FloatArray) -> float:
@@ -704,7 +707,7 @@ class SCPPlanner:
         iterate, as SCvx needs. Infinite limits give an inactive row (g = -1e9).
         """
         upper = self._soft_upper(xs)
-        lim = np.where(upper, self._xmax, self._xmin)
+        lim = np.where(upper, self._xlim[1], self._xlim[0])
         sign = np.where(upper, 1.0, -1.0)
         g = np.where(np.isfinite(lim), sign * (xs - np.where(np.isfinite(lim), lim, 0.0)), -1e9)
         n1 = xs.shape[0]
