@@ -172,6 +172,8 @@ class ScpConfig:
     feedback_tol: float = 1e-2
     soft_state_bounds: bool | None = None
     rollout_margin: float = 1e-3
+    margin_weight: float = 1.0
+    feedback_q: tuple[float, ...] | None = None
     second_order: bool | None = None
     limit_margin: float = 1e-6
     stop_when_exact: bool = True
@@ -503,11 +505,12 @@ class SCPPlanner:
         a, b = ab if ab is not None else self._linearize(xs, us)[:2]
         s = np.diag(self._p)
         r = np.diag(self._r)
+        q_fb = np.diag(self._q if c.feedback_q is None else np.asarray(c.feedback_q, dtype=float))
         gains = np.zeros((c.N, 3, 6))
         for k in range(c.N - 1, -1, -1):
             bs = b[k].T @ s
             gains[k] = -np.linalg.solve(r + bs @ b[k], bs @ a[k])
-            s = np.diag(self._q) + a[k].T @ s @ (a[k] + b[k] @ gains[k])
+            s = q_fb + a[k].T @ s @ (a[k] + b[k] @ gains[k])
             s = 0.5 * (s + s.T)
         x = np.array(xs[0] if x0 is None else x0, dtype=float)
         out_x, out_u = [x], []
@@ -590,7 +593,10 @@ class SCPPlanner:
         if self.config.constraints:
             g = self._eval_constraints(xs, us)[0]
             j += lam_s * float(np.sum(np.maximum(g, 0.0)))
-        if self.config.feedback_rollout or self.config.soft_state_bounds:  # a rollout may leave them
+        if self.config.soft_state_bounds:  # exactly what the subproblem's soft rows charge
+            v_true, v_qp = self._bound_violations(xs)
+            j += lam_s * v_true + self.config.margin_weight * v_qp
+        elif self.config.feedback_rollout:  # a rollout may leave the state bounds the QP enforced
             over = np.maximum(xs[1:] - self._xlim[1], 0.0) + np.maximum(self._xlim[0] - xs[1:], 0.0)
             j += lam_s * float(np.sum(over))
         return j if np.isfinite(j) else float("inf")  # a diverged rollout is rejected by the ratio test
@@ -669,8 +675,9 @@ class SCPPlanner:
             # the QP's (backed-off) limits, widened to contain the iterate so that the zero step is
             # feasible (an iterate is a rollout and may sit a hair beyond them); the true limits are
             # soft rows (see _soft_bound_rows), charged exactly like in the merit
-            xlo = np.maximum(xs - radius, np.minimum(self._xmin, xs))
-            xhi = np.minimum(xs + radius, np.maximum(self._xmax, xs))
+            upper = self._soft_upper(xs)  # the nearer side is soft rows, the far side a hard bound
+            xlo = np.where(upper, np.maximum(xs - radius, np.minimum(self._xmin, xs)), xs - radius)
+            xhi = np.where(upper, xs + radius, np.minimum(xs + radius, np.maximum(self._xmax, xs)))
             ub = np.maximum(self._ubound, np.abs(us))
             uc = us
         else:
@@ -707,14 +714,31 @@ class SCPPlanner:
         iterate, as SCvx needs. Infinite limits give an inactive row (g = -1e9).
         """
         upper = self._soft_upper(xs)
-        lim = np.where(upper, self._xlim[1], self._xlim[0])
         sign = np.where(upper, 1.0, -1.0)
-        g = np.where(np.isfinite(lim), sign * (xs - np.where(np.isfinite(lim), lim, 0.0)), -1e9)
         n1 = xs.shape[0]
-        gx = np.zeros((n1, 6, 6))
+        gs, gxs = [], []
         idx = np.arange(6)
-        gx[:, idx, idx] = np.where(np.isfinite(lim), sign, 0.0)
-        return g, gx, np.zeros((n1, 6, 3))
+        for lo, hi in (self._xlim, (self._xmin, self._xmax)):
+            lim = np.where(upper, hi, lo)
+            fin = np.isfinite(lim)
+            gs.append(np.where(fin, sign * (xs - np.where(fin, lim, 0.0)), -1e9))
+            gx = np.zeros((n1, 6, 6))
+            gx[:, idx, idx] = np.where(fin, sign, 0.0)
+            gxs.append(gx)
+        return np.concatenate(gs, 1), np.concatenate(gxs, 1), np.zeros((n1, 12, 3))
+
+    def _violation(self, xs: FloatArray, us: FloatArray) -> float:
+        """Sum over the trajectory of the violations of the true state limits and extra constraints."""
+        total = self._bound_violations(xs)[0]
+        if self.config.constraints:
+            total += float(np.sum(np.maximum(self._eval_constraints(xs, us)[0], 0.0)))
+        return total
+
+    def _bound_violations(self, xs: FloatArray) -> tuple[float, float]:
+        """Sums over the trajectory of the violations of the true and of the backed-off state limits."""
+        true = np.maximum(xs - self._xlim[1], 0.0) + np.maximum(self._xlim[0] - xs, 0.0)
+        qp = np.maximum(xs - self._xmax, 0.0) + np.maximum(self._xmin - xs, 0.0)
+        return float(np.sum(true)), float(np.sum(qp))
 
     def _input_trust_scale(self, xs: FloatArray) -> FloatArray | float:
         """Per-input trust-region scale (N, 3): M_ii(q_k) / dt for torque models (``input_trust_scaling``).
@@ -775,6 +799,8 @@ class SCPPlanner:
                 h[qp.ivp : qp.is_] = lam
             if qp.ns:
                 h[qp.is_ :] = lam_s
+                if c.soft_state_bounds and weight is None:  # the backed-off limits' rows (the last 6)
+                    h[qp.is_ :].reshape(c.N + 1, m)[:, m - 6 :] = c.margin_weight
             hd = self._hdiag.copy()
             hd[: qp.nx] = 2 * self._wcur.ravel()
             if isinstance(qp, _BlockHessianQP):
@@ -797,8 +823,11 @@ class SCPPlanner:
             self.last_qp_solution = z
             xn = z[: qp.nx].reshape(c.N + 1, 6) + x_goal
             un = z[qp.iu : qp.iu + qp.nu].reshape(c.N, 3)
-            v_sum, s_sum = float(np.sum(z[qp.ivp : qp.is_])), float(np.sum(z[qp.is_ :]))
-            vn, penalty = v_sum + s_sum, lam * v_sum + lam_s * s_sum
+            v_sum, sl = float(np.sum(z[qp.ivp : qp.is_])), z[qp.is_ :]
+            penalty = lam * v_sum + float(h[qp.is_ :] @ sl)
+            if c.soft_state_bounds and qp.ns:  # inside the true limits is clean: not the margin rows
+                sl = sl.reshape(c.N + 1, m)[:, : m - 6]
+            vn = v_sum + float(np.sum(sl))
         if st != "solved":
             return st, xs, us, float("nan"), float("nan"), t
         xn[0] = x0  # pinned by an equality; remove the solver's round-off
@@ -970,7 +999,7 @@ class SCPPlanner:
             costs.append(j_new)
             clean = vnorm <= c.virtual_control_tol * c.N
             if adaptive:  # the accepted iterate itself must be within the limits (a rollout may leave them)
-                clean = clean and j_pen - j_new <= self._slack_weight * c.virtual_control_tol * c.N
+                clean = clean and self._violation(xs, us) <= c.virtual_control_tol * c.N
             moved_little = step < c.step_tol
             settled = np.isfinite(j_prev) and abs(j_new - j_prev) < c.cost_tol
             if adaptive:
