@@ -175,6 +175,7 @@ class ScpConfig:
     margin_weight: float = 1.0
     feedback_q: tuple[float, ...] | None = None
     second_order: bool | None = None
+    curvature_high: float = 1.1
     limit_margin: float = 1e-6
     stop_when_exact: bool = True
 
@@ -374,6 +375,7 @@ class SCPPlanner:
         self._ref: Any = None  # cvxpy reference subproblem, built on first use
         self.last_qp_solution: FloatArray | None = None
         self.last_trace: list[dict[str, float]] = []
+        self._hess_scale = 1.0  # adaptive scale of the second-order term within one plan call
         self._slack_weight = float(c.virtual_control_weight if c.slack_weight is None else c.slack_weight)
 
     @classmethod
@@ -804,7 +806,7 @@ class SCPPlanner:
             hd = self._hdiag.copy()
             hd[: qp.nx] = 2 * self._wcur.ravel()
             if isinstance(qp, _BlockHessianQP):
-                hess = self._lagrangian_hessian(xs, us, a, x_goal)
+                hess = self._hess_scale * self._lagrangian_hessian(xs, us, a, x_goal)
                 zbar = np.concatenate((xs[:-1] - x_goal, us), axis=1)  # (N, 9), QP coordinates
                 hz = np.einsum("kij,kj->ki", hess, zbar)
                 h[: qp.nx - 6] -= hz[:, :6].ravel()
@@ -954,6 +956,7 @@ class SCPPlanner:
         gap = 0.0
         it = 0
         self.last_trace = []
+        self._hess_scale = 1.0
         while it < iters_cap:
             it += 1
             radii.append(radius)
@@ -995,6 +998,12 @@ class SCPPlanner:
                 elif ratio >= c.rho2:
                     radius = min(radius * c.trust_grow, c.trust_radius_max)
                 j_pen = j_pen_new
+                if c.second_order and step_tr < (1.0 - 1e-3) * r_used:  # the model's own curvature
+                    # limited the step: fit the curvature scale to the ratio (over-curved -> > 1)
+                    if ratio > c.curvature_high:
+                        self._hess_scale *= 0.5
+                    elif ratio < c.rho2:
+                        self._hess_scale = min(1.0, 2.0 * self._hess_scale)
             xs, us, vnorm = xn, un, vn
             costs.append(j_new)
             clean = vnorm <= c.virtual_control_tol * c.N
