@@ -174,6 +174,7 @@ class ScpConfig:
     rollout_margin: float = 1e-3
     margin_weight: float = 1.0
     feedback_q: tuple[float, ...] | None = None
+    speed_governor: bool = True
     second_order: bool | None = None
     curvature_high: float = 1.1
     limit_margin: float = 1e-6
@@ -205,6 +206,22 @@ class ScpConfig:
             )
         if not (0.0 <= self.rho0 < self.rho1 < self.rho2 < 1.0):
             raise ValueError(f"need 0 <= rho0 < rho1 < rho2 < 1, got {self.rho0}, {self.rho1}, {self.rho2}")
+        if not (np.isfinite(self.trust_grow) and self.trust_grow > 1.0):
+            raise ValueError(f"trust_grow must be finite and > 1, got {self.trust_grow!r}")
+        if not (0.0 < self.trust_shrink < 1.0):
+            raise ValueError(f"trust_shrink must be in (0, 1), got {self.trust_shrink!r}")
+        if not (np.isfinite(self.curvature_high) and self.curvature_high > 1.0):
+            raise ValueError(f"curvature_high must be finite and > 1, got {self.curvature_high!r}")
+        for name in ("slack_weight", "margin_weight"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0 (or None), got {v!r}")
+        if not (0.0 <= self.rollout_margin < 0.1):
+            raise ValueError(f"rollout_margin must be in [0, 0.1), got {self.rollout_margin!r}")
+        if not (np.isfinite(self.stationarity_tol) and self.stationarity_tol >= 0):
+            raise ValueError(f"stationarity_tol must be finite and >= 0, got {self.stationarity_tol!r}")
+        if self.feedback_q is not None:
+            object.__setattr__(self, "feedback_q", _diag6("feedback_q", self.feedback_q, 6))
         for name in ("cost_tol", "step_tol", "virtual_control_tol", "solver_eps", "feedback_tol"):
             v = getattr(self, name)
             if v is None and name == "solver_eps":
@@ -492,7 +509,8 @@ class SCPPlanner:
         xs: FloatArray,
         us: FloatArray,
         x0: FloatArray | None = None,
-        ab: tuple[FloatArray, FloatArray] | None = None,
+        ab: tuple[FloatArray, ...] | None = None,
+        governor: bool = False,
     ) -> tuple[FloatArray, FloatArray]:
         """Closed-loop nonlinear rollout about a plan (N+1, 6), (N, 3) with TV-LQR gains (P, Q, R).
 
@@ -504,7 +522,13 @@ class SCPPlanner:
         inputs with :func:`reachboom_gym.model.rollout` reproduces the states exactly.
         """
         c = self.config
-        a, b = ab if ab is not None else self._linearize(xs, us)[:2]
+        if ab is None:
+            a, b, cc = self._linearize(xs, us)
+        elif len(ab) == 3:
+            a, b, cc = ab  # type: ignore[misc]
+        else:
+            a, b = ab[0], ab[1]
+            cc = xs[1:] - np.einsum("kij,kj->ki", a, xs[:-1]) - np.einsum("kij,kj->ki", b, us)
         s = np.diag(self._p)
         r = np.diag(self._r)
         q_fb = np.diag(self._q if c.feedback_q is None else np.asarray(c.feedback_q, dtype=float))
@@ -518,8 +542,19 @@ class SCPPlanner:
         out_x, out_u = [x], []
         lo, hi = np.asarray(c.params.q_min), np.asarray(c.params.q_max)
         span = hi - lo
+        gov = bool(governor and c.speed_limits)
+        vmax = self._xmax[3:]
+        i3 = np.arange(3)
         for k in range(c.N):
             u = np.clip(us[k] + gains[k] @ (x - xs[k]), -self._umax, self._umax)
+            if gov and np.all(np.isfinite(x)):
+                # keep the predicted next joint speed within the QP's speed limits: the plan rides them,
+                # and the linear feedback alone overshoots them by its tracking error
+                pred = a[k][3:] @ x + b[k][3:] @ u + cc[k, 3:]  # the linearization's next speed
+                bd = b[k][3 + i3, i3]
+                du = np.where(pred > vmax, (vmax - pred) / bd, np.where(pred < -vmax, (-vmax - pred) / bd, 0.0))
+                if np.any(du):
+                    u = np.clip(u + du, -self._umax, self._umax)
             if np.any(x[:3] < lo - span) or np.any(x[:3] > hi + span) or not np.all(np.isfinite(x)):
                 x = np.full(6, np.nan)  # diverged far outside the joint ranges: stop integrating
             else:
@@ -535,7 +570,8 @@ class SCPPlanner:
         """With ``feedback_rollout``, the closed-loop rollout of a subproblem solution and its distance."""
         if not self.config.feedback_rollout:
             return xn, un, 0.0
-        xr, ur = self.feedback_rollout(xn, un, x0, self._last_ab)
+        gov = self.config.speed_governor
+        xr, ur = self.feedback_rollout(xn, un, x0, (*self._last_ab, self._last_c), governor=gov)
         return xr, ur, float(np.max(np.abs(xr - xn)))
 
     def _check_rollout(
@@ -773,6 +809,7 @@ class SCPPlanner:
         lam_s = self._slack_weight if weight is None else float(weight)
         a, b, cc = self._linearize(xs, us)
         self._last_ab = (a, b)
+        self._last_c = cc
         g, gx, gu = self._eval_constraints(xs, us)
         if c.soft_state_bounds:
             gb, gbx, gbu = self._soft_bound_rows(xs)
@@ -785,9 +822,15 @@ class SCPPlanner:
             from policies.scp_cvxpy import CvxpySubproblem
 
             if self._ref is None or self._ref.m != m:
-                self._ref = CvxpySubproblem(c, m, rebuild=c.solver == "cvxpy_rebuild")
+                sw = np.full(m, self._slack_weight)
+                clean = m
+                if c.soft_state_bounds:
+                    sw[m - 6 :], clean = c.margin_weight, m - 6
+                self._ref = CvxpySubproblem(
+                    c, m, rebuild=c.solver == "cvxpy_rebuild", slack_weights=sw, clean_rows=clean
+                )
             st, xn, un, vn, t = self._ref.solve(a, b, cc, x0, x_goal, gx, gu, rhs, lo, hi, self._wcur)
-            penalty = lam * vn
+            penalty = self._ref.last_penalty
         else:
             qp = self._ensure_qp(m)
             # unknowns are deviations from the goal, dx_k = x_k - x_g: the QP's objective is then J
@@ -957,6 +1000,8 @@ class SCPPlanner:
         it = 0
         self.last_trace = []
         self._hess_scale = 1.0
+        if isinstance(self._qp, _BlockHessianQP):
+            self._qp.last_y = None  # the previous plan's multipliers belong to another problem
         while it < iters_cap:
             it += 1
             radii.append(radius)

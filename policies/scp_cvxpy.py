@@ -32,10 +32,20 @@ class CvxpySubproblem:
         m: rows of extra stage constraints per stage.
         rebuild: build a new problem from constants at every solve (paper-style) instead of Parameters.
         solver: cvxpy solver name (Clarabel by default).
+        slack_weights: L1 weight of each constraint row's slack (m,); None: the virtual-control weight.
+        clean_rows: the first ``clean_rows`` rows' slacks count in the returned |s|_1 (None: all); the
+            rest are the backed-off state-limit rows, whose slack a clean plan may use.
     """
 
-    def __init__(self, config: Any, m: int, rebuild: bool = False, solver: str = "CLARABEL") -> None:
+    def __init__(
+        self, config: Any, m: int, rebuild: bool = False, solver: str = "CLARABEL",
+        slack_weights: FloatArray | None = None, clean_rows: int | None = None,
+    ) -> None:  # fmt: skip
         self.config, self.m, self.rebuild, self.solver = config, int(m), bool(rebuild), solver
+        lam = float(config.virtual_control_weight)
+        self.slack_weights = np.full(self.m, lam) if slack_weights is None else np.asarray(slack_weights, float)
+        self.clean_rows = self.m if clean_rows is None else int(clean_rows)
+        self.last_penalty = float("nan")  # lambda |v|_1 + w^T s of the last solve
         n = config.N
         self.vc = bool(config.virtual_control)
         if not rebuild:
@@ -84,7 +94,7 @@ class CvxpySubproblem:
                 lhs = gx[k] @ X[k] + gu[k] @ U[ku]
                 cons.append(lhs - S[k] <= rhs[k] if S is not None else lhs <= rhs[k])
             if S is not None:
-                cost += lam * cp.sum(S)
+                cost += cp.sum(S @ self.slack_weights)
         return cp.Problem(cp.Minimize(cost), cons), X, U, V, S
 
     def solve(
@@ -144,5 +154,9 @@ class CvxpySubproblem:
         if prob.status not in _SOLVED or X.value is None:
             return "failed", np.empty(0), np.empty(0), float("nan"), t
         vn = float(np.sum(np.abs(np.asarray(V.value)))) if V is not None else 0.0
-        vn += float(np.sum(np.asarray(S.value))) if S is not None else 0.0
+        self.last_penalty = self.config.virtual_control_weight * vn
+        if S is not None:
+            sv = np.asarray(S.value)
+            self.last_penalty += float(np.sum(sv @ self.slack_weights))
+            vn += float(np.sum(sv[:, : self.clean_rows]))
         return "solved", np.array(X.value), np.array(U.value), vn, t
