@@ -174,7 +174,6 @@ class ScpConfig:
     rollout_margin: float = 1e-3
     margin_weight: float = 1.0
     feedback_q: tuple[float, ...] | None = None
-    speed_governor: bool = True
     second_order: bool | None = None
     curvature_high: float = 1.1
     limit_margin: float = 1e-6
@@ -509,8 +508,7 @@ class SCPPlanner:
         xs: FloatArray,
         us: FloatArray,
         x0: FloatArray | None = None,
-        ab: tuple[FloatArray, ...] | None = None,
-        governor: bool = False,
+        ab: tuple[FloatArray, FloatArray] | None = None,
     ) -> tuple[FloatArray, FloatArray]:
         """Closed-loop nonlinear rollout about a plan (N+1, 6), (N, 3) with TV-LQR gains (P, Q, R).
 
@@ -522,13 +520,7 @@ class SCPPlanner:
         inputs with :func:`reachboom_gym.model.rollout` reproduces the states exactly.
         """
         c = self.config
-        if ab is None:
-            a, b, cc = self._linearize(xs, us)
-        elif len(ab) == 3:
-            a, b, cc = ab  # type: ignore[misc]
-        else:
-            a, b = ab[0], ab[1]
-            cc = xs[1:] - np.einsum("kij,kj->ki", a, xs[:-1]) - np.einsum("kij,kj->ki", b, us)
+        a, b = ab if ab is not None else self._linearize(xs, us)[:2]
         s = np.diag(self._p)
         r = np.diag(self._r)
         q_fb = np.diag(self._q if c.feedback_q is None else np.asarray(c.feedback_q, dtype=float))
@@ -542,19 +534,8 @@ class SCPPlanner:
         out_x, out_u = [x], []
         lo, hi = np.asarray(c.params.q_min), np.asarray(c.params.q_max)
         span = hi - lo
-        gov = bool(governor and c.speed_limits)
-        vmax = self._xmax[3:]
-        i3 = np.arange(3)
         for k in range(c.N):
             u = np.clip(us[k] + gains[k] @ (x - xs[k]), -self._umax, self._umax)
-            if gov and np.all(np.isfinite(x)):
-                # keep the predicted next joint speed within the QP's speed limits: the plan rides them,
-                # and the linear feedback alone overshoots them by its tracking error
-                pred = a[k][3:] @ x + b[k][3:] @ u + cc[k, 3:]  # the linearization's next speed
-                bd = b[k][3 + i3, i3]
-                du = np.where(pred > vmax, (vmax - pred) / bd, np.where(pred < -vmax, (-vmax - pred) / bd, 0.0))
-                if np.any(du):
-                    u = np.clip(u + du, -self._umax, self._umax)
             if np.any(x[:3] < lo - span) or np.any(x[:3] > hi + span) or not np.all(np.isfinite(x)):
                 x = np.full(6, np.nan)  # diverged far outside the joint ranges: stop integrating
             else:
@@ -570,8 +551,7 @@ class SCPPlanner:
         """With ``feedback_rollout``, the closed-loop rollout of a subproblem solution and its distance."""
         if not self.config.feedback_rollout:
             return xn, un, 0.0
-        gov = self.config.speed_governor
-        xr, ur = self.feedback_rollout(xn, un, x0, (*self._last_ab, self._last_c), governor=gov)
+        xr, ur = self.feedback_rollout(xn, un, x0, self._last_ab)
         return xr, ur, float(np.max(np.abs(xr - xn)))
 
     def _check_rollout(
@@ -809,7 +789,6 @@ class SCPPlanner:
         lam_s = self._slack_weight if weight is None else float(weight)
         a, b, cc = self._linearize(xs, us)
         self._last_ab = (a, b)
-        self._last_c = cc
         g, gx, gu = self._eval_constraints(xs, us)
         if c.soft_state_bounds:
             gb, gbx, gbu = self._soft_bound_rows(xs)
