@@ -98,14 +98,29 @@ class ScpConfig:
         trust_radius: infinity-norm trust-region radius (state and input entries, SI units).
         trust_region: ``fixed`` (paper) or ``adaptive`` (SCvx); None -> fixed for accel, else adaptive.
         trust_radius_min, trust_radius_max: adaptive radius bounds.
-        rho0, rho1, rho2: SCvx accept / shrink / grow thresholds; shrink by 1/2, grow by 2.
-        cost_tol: stop when |J_i - J_{i-1}| < cost_tol (absolute, the paper's 1e-6).
+        rho0, rho1, rho2: SCvx accept / shrink / grow thresholds.
+        trust_grow, trust_shrink: radius factors on a good (ratio >= rho2) / poor (< rho1) step. A rejected
+            step shrinks the radius to ``trust_shrink`` times the step it took (in trust-region units), not
+            the radius: a radius the step did not reach would return the same step again (measured: five
+            identical rejected iterations in a row on earth).
+        cost_tol: stop when |J_i - J_{i-1}| < cost_tol (absolute, the paper's 1e-6); in ``adaptive`` mode
+            only if the model's predicted decrease is below it as well (a small cost change at a small
+            trust radius is not convergence).
+        stationarity_tol: ``adaptive`` mode also stops when the convex model, its trust region inactive
+            (the step shorter than the radius), predicts a decrease below cost_tol + stationarity_tol * J:
+            the standard SCvx stationarity test, relative so it means the same for J = 0.2 and J = 8.
         step_tol: ... or when the iterate moves less than this (infinity norm).
         max_iterations: SCP iteration cap.
         speed_limits: bound |qd| <= params.qd_max; None -> off for accel, on for torque models.
         virtual_control: L1-penalized virtual control; None -> off for accel, on for torque models.
-        virtual_control_weight: its penalty lambda (also on the constraint slacks). 10 measured best on
-            the lagrangian reach task (9 iterations; 1e3 stalls the SCvx radius at 1e-2).
+        virtual_control_weight: its penalty lambda; None -> 1e3 with ``feedback_rollout`` (every iterate
+            is then dynamically feasible, so v only lets the model buy decreases the rollout cannot
+            deliver: at 10 the QP moved d3 by v at 10 per metre and the ratio test rejected every step,
+            measured trust-region collapse on earth), else 10 (multiple shooting, e.g. the MPC; 1e3
+            stalled the SCvx radius at 1e-2 there).
+        slack_weight: L1 penalty of the slacks of the extra constraints and of the true state limits
+            (``soft_state_bounds``), in the QP and the merit alike; None -> 10 with ``feedback_rollout``,
+            else ``virtual_control_weight`` (one shared weight, as before).
         virtual_control_tol: a converged plan has sum |v|_1 + |s|_1 <= virtual_control_tol * N.
         initial_guess: ``rollout`` (zero accel / gravity-compensating torque held from x0: dynamically
             feasible, so the first trust region always contains a feasible point) or ``straight``
@@ -127,6 +142,32 @@ class ScpConfig:
             (mars) to ~1e14 (earth). None -> on for torque models, off for accel.
         feedback_tol: a plan whose last closed-loop rollout left the subproblem's solution by more than this
             (infinity norm over states, SI units) is not ``converged`` (status ``failed``).
+        feedback_q: stage-state weights (6,) of the TV-LQR gains of the feedback rollouts (terminal P and
+            input R as in the cost); None -> 1 on every state for torque models with ``feedback_rollout``,
+            else Q. The cost's Q (0.0002 on the boom speed) barely corrects mid-trajectory deviations, so
+            a rollout drifted ~1e-3 off the QP's plan and over the speed limits the plan rides; tighter
+            tracking made the SCvx model and the merit agree (measured on 30 earth pairs: 87 % vs 77 %
+            converged with Q).
+        soft_state_bounds: joint ranges and speed limits as L1-penalized rows (two per component and
+            stage: at the true limit with ``slack_weight``, at the ``rollout_margin`` back-off with
+            ``margin_weight``), charged the same in the merit, instead of hard QP bounds; the far side of
+            each range stays a hard bound. None -> on with ``feedback_rollout`` and virtual control. A
+            rollout iterate can sit a hair beyond a limit; as a hard bound the QP had to jump back with
+            virtual control while the merit charged the violation, and the ratio test rejected every
+            step however small (see :meth:`SCPPlanner._soft_bound_rows`).
+        rollout_margin: with ``soft_state_bounds``, the relative back-off of the QP's state limits, so a
+            rollout's tracking error (~1e-4 near convergence) stays inside the true limits.
+        margin_weight: penalty of the back-off rows (small: the band is no violation, but the QP should
+            plan inside it).
+        second_order: add the PSD part of the Lagrangian curvature of the dynamics (stage blocks of
+            sum_i lambda_i d2 f_d,i / dz^2 from the previous QP's duals, see
+            :meth:`SCPPlanner._lagrangian_hessian`) to the QP, and to the model the ratio test uses.
+            None -> on with ``feedback_rollout``; PIQP only. First-order SCP's slow tail on the loaded
+            boom (ratio ~0.4 at radius ~1e-2, J -0.5 %/iteration) is this missing curvature (measured on
+            30 earth pairs: 87 % vs 77 % converged within 30 iterations; ~15 % more time per iteration).
+        curvature_high: when the model's own curvature (not the trust region) limited an accepted step
+            and its ratio exceeded this, the model is over-curved (the PSD projection drops negative
+            curvature): the second-order term's scale halves; it doubles back (up to 1) below rho2.
         stop_when_exact: for ``accel`` without extra constraints (an exactly linear problem), also stop
             as soon as the trust region is inactive at the subproblem's solution: that solution then
             satisfies the KKT conditions of the whole problem, so it is the optimum (interior-point
@@ -159,7 +200,7 @@ class ScpConfig:
     max_iterations: int = 50
     speed_limits: bool | None = None
     virtual_control: bool | None = None
-    virtual_control_weight: float = 10.0
+    virtual_control_weight: float | None = None
     slack_weight: float | None = None
     virtual_control_tol: float = 1e-6
     initial_guess: str | None = None
@@ -172,7 +213,7 @@ class ScpConfig:
     feedback_tol: float = 1e-2
     soft_state_bounds: bool | None = None
     rollout_margin: float = 1e-3
-    margin_weight: float = 1.0
+    margin_weight: float = 0.1
     feedback_q: tuple[float, ...] | None = None
     second_order: bool | None = None
     curvature_high: float = 1.1
@@ -194,7 +235,7 @@ class ScpConfig:
             raise ValueError(f"dt must be a finite period > 0 s, got {self.dt!r}")
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ValueError(f"substeps must be an integer >= 1, got {self.substeps!r}")
-        for name in ("trust_radius", "trust_radius_min", "trust_radius_max", "virtual_control_weight"):
+        for name in ("trust_radius", "trust_radius_min", "trust_radius_max"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
@@ -211,7 +252,7 @@ class ScpConfig:
             raise ValueError(f"trust_shrink must be in (0, 1), got {self.trust_shrink!r}")
         if not (np.isfinite(self.curvature_high) and self.curvature_high > 1.0):
             raise ValueError(f"curvature_high must be finite and > 1, got {self.curvature_high!r}")
-        for name in ("slack_weight", "margin_weight"):
+        for name in ("virtual_control_weight", "slack_weight", "margin_weight"):
             v = getattr(self, name)
             if v is not None and not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0 (or None), got {v!r}")
@@ -255,25 +296,22 @@ class ScpConfig:
     def resolved(self) -> ScpConfig:
         """A copy with every ``None`` default replaced by the model's value."""
         t = self.torque
+        fb = t if self.feedback_rollout is None else self.feedback_rollout
+        vc = t if self.virtual_control is None else self.virtual_control
+        vcw = self.virtual_control_weight or (1e3 if fb else 10.0)
         return replace(
             self,
+            virtual_control_weight=vcw,
+            slack_weight=self.slack_weight or (10.0 if fb else vcw),
+            feedback_q=self.feedback_q if self.feedback_q is not None else ((1.0,) * 6 if fb and t else self.Q),
             trust_region=self.trust_region or ("adaptive" if t else "fixed"),
             speed_limits=t if self.speed_limits is None else self.speed_limits,
             virtual_control=t if self.virtual_control is None else self.virtual_control,
             initial_guess=self.initial_guess or ("inverse_dynamics" if t else "rollout"),
             feedback_rollout=t if self.feedback_rollout is None else self.feedback_rollout,
             final_rollout=t if self.final_rollout is None else self.final_rollout,
-            second_order=(
-                (t if self.feedback_rollout is None else self.feedback_rollout) and self.solver == "piqp"
-                if self.second_order is None
-                else self.second_order
-            ),
-            soft_state_bounds=(
-                (t if self.feedback_rollout is None else self.feedback_rollout)
-                and (t if self.virtual_control is None else self.virtual_control)
-                if self.soft_state_bounds is None
-                else self.soft_state_bounds
-            ),
+            second_order=bool(fb if self.second_order is None else self.second_order) and self.solver == "piqp",
+            soft_state_bounds=bool((fb and vc) if self.soft_state_bounds is None else self.soft_state_bounds),
             solver_eps=self.solver_eps or (1e-6 if self.solver == "osqp" else 1e-9),
         )
 
@@ -392,7 +430,8 @@ class SCPPlanner:
         self.last_qp_solution: FloatArray | None = None
         self.last_trace: list[dict[str, float]] = []
         self._hess_scale = 1.0  # adaptive scale of the second-order term within one plan call
-        self._slack_weight = float(c.virtual_control_weight if c.slack_weight is None else c.slack_weight)
+        self._slack_weight = float(c.slack_weight or 10.0)
+        self._vc_weight = float(c.virtual_control_weight or 10.0)
 
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> SCPPlanner:
@@ -523,7 +562,7 @@ class SCPPlanner:
         a, b = ab if ab is not None else self._linearize(xs, us)[:2]
         s = np.diag(self._p)
         r = np.diag(self._r)
-        q_fb = np.diag(self._q if c.feedback_q is None else np.asarray(c.feedback_q, dtype=float))
+        q_fb = np.diag(np.asarray(c.feedback_q if c.feedback_q is not None else c.Q, dtype=float))
         gains = np.zeros((c.N, 3, 6))
         for k in range(c.N - 1, -1, -1):
             bs = b[k].T @ s
@@ -602,7 +641,7 @@ class SCPPlanner:
         return float(np.sum(self._wcur * (xs - x_goal) ** 2) + np.sum(self._r * us**2))
 
     def _penalized_cost(self, xs: FloatArray, us: FloatArray, x_goal: FloatArray) -> float:
-        lam, lam_s = self.config.virtual_control_weight, self._slack_weight
+        lam, lam_s = self._vc_weight, self._slack_weight
         if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
             return float("inf")  # a diverged rollout: rejected by the ratio test
         j = self._cost(xs, us, x_goal)
@@ -785,7 +824,7 @@ class SCPPlanner:
         ``weight``: virtual-control / slack penalty of this solve (None: ``virtual_control_weight``).
         """
         c = self.config
-        lam = c.virtual_control_weight if weight is None else float(weight)
+        lam = self._vc_weight if weight is None else float(weight)
         lam_s = self._slack_weight if weight is None else float(weight)
         a, b, cc = self._linearize(xs, us)
         self._last_ab = (a, b)

@@ -42,7 +42,7 @@ class CvxpySubproblem:
         slack_weights: FloatArray | None = None, clean_rows: int | None = None,
     ) -> None:  # fmt: skip
         self.config, self.m, self.rebuild, self.solver = config, int(m), bool(rebuild), solver
-        lam = float(config.virtual_control_weight)
+        lam = float(config.virtual_control_weight or 10.0)
         self.slack_weights = np.full(self.m, lam) if slack_weights is None else np.asarray(slack_weights, float)
         self.clean_rows = self.m if clean_rows is None else int(clean_rows)
         self.last_penalty = float("nan")  # lambda |v|_1 + w^T s of the last solve
@@ -80,7 +80,7 @@ class CvxpySubproblem:
         sr = np.sqrt(np.asarray(cfg.R))
         w_sqrt, w_goal = w  # sqrt of the state weights (N+1, 6) and their product with x_goal
         cost = cp.sum_squares(cp.multiply(w_sqrt, X) - w_goal) + cp.sum_squares(cp.multiply(U, sr[None, :]))
-        lam = cfg.virtual_control_weight
+        lam = float(cfg.virtual_control_weight or 10.0)
         cons = [X[0] == x0]
         for k in range(n):
             rhs_k = a[k] @ X[k] + b[k] @ U[k] + c[k]
@@ -154,7 +154,7 @@ class CvxpySubproblem:
         if prob.status not in _SOLVED or X.value is None:
             return "failed", np.empty(0), np.empty(0), float("nan"), t
         vn = float(np.sum(np.abs(np.asarray(V.value)))) if V is not None else 0.0
-        self.last_penalty = self.config.virtual_control_weight * vn
+        self.last_penalty = float(self.config.virtual_control_weight or 10.0) * vn
         if S is not None:
             sv = np.asarray(S.value)
             self.last_penalty += float(np.sum(sv @ self.slack_weights))

@@ -45,8 +45,10 @@ MAX_ITERATIONS = 30
 #: Absolute cost-change stop of the suite's planner (the paper's 1e-6 needs ~2x the iterations in the
 #: linear tail of SCP on the gravity-loaded torque models; 1e-4 changes J by < 1e-4 relative).
 COST_TOL = 1e-4
-#: Iterations of the first start (inverse-dynamics guess); the rest of the 30 go to the second start.
-FIRST_TRY = 15
+#: Iterations of the first start (inverse-dynamics guess): all of them. A second start (gravity-hold
+#: guess) only gets what an early failure (``failed`` / ``infeasible``) left over: splitting 15 + 15
+#: threw away the first start's progress (measured on 30 earth pairs: 57 % vs 87 % converged).
+FIRST_TRY = MAX_ITERATIONS
 PAPER_START = (0.0, 0.0, 0.05)
 PAPER_GOAL = (0.5, 0.5, 1.5)
 
