@@ -303,14 +303,17 @@ class ScpConfig:
             self,
             virtual_control_weight=vcw,
             slack_weight=self.slack_weight or (10.0 if fb else vcw),
-            feedback_q=self.feedback_q if self.feedback_q is not None else ((1.0,) * 6 if fb and t else self.Q),
+            feedback_q=self.feedback_q
+            if self.feedback_q is not None
+            else ((1.0,) * 6 if fb and t else self.Q),
             trust_region=self.trust_region or ("adaptive" if t else "fixed"),
             speed_limits=t if self.speed_limits is None else self.speed_limits,
             virtual_control=t if self.virtual_control is None else self.virtual_control,
             initial_guess=self.initial_guess or ("inverse_dynamics" if t else "rollout"),
             feedback_rollout=t if self.feedback_rollout is None else self.feedback_rollout,
             final_rollout=t if self.final_rollout is None else self.final_rollout,
-            second_order=bool(fb if self.second_order is None else self.second_order) and self.solver == "piqp",
+            second_order=bool(fb if self.second_order is None else self.second_order)
+            and self.solver == "piqp",
             soft_state_bounds=bool((fb and vc) if self.soft_state_bounds is None else self.soft_state_bounds),
             solver_eps=self.solver_eps or (1e-6 if self.solver == "osqp" else 1e-9),
         )
@@ -681,8 +684,10 @@ class SCPPlanner:
             self._set_static_cost(self._qp)
         return self._qp
 
-    def _lagrangian_hessian(self, xs: FloatArray, us: FloatArray, a: FloatArray, x_goal: FloatArray) -> FloatArray:
-        """Stage blocks (N, 9, 9) of the Lagrangian's curvature sum_i lambda_{k+1,i} d2 f_d,i / dz_k^2, made PSD.
+    def _lagrangian_hessian(
+        self, xs: FloatArray, us: FloatArray, a: FloatArray, x_goal: FloatArray
+    ) -> FloatArray:
+        """PSD stage blocks (N, 9, 9) of the Lagrangian curvature sum_i lambda_{k+1,i} d2 f_d,i / dz_k^2.
 
         z_k = (x_k, u_k). The multipliers lambda are the previous subproblem's duals of its dynamics rows
         (bounded by the virtual-control weight; an open-loop costate recursion would blow up on the
@@ -749,6 +754,35 @@ class SCPPlanner:
         uhi = np.minimum(uc + ru, ub)
         return np.concatenate((xlo.ravel(), ulo.ravel())), np.concatenate((xhi.ravel(), uhi.ravel()))
 
+    def _ratio(self, j_pen: float, lin: float, j_pen_new: float) -> float:
+        """SCvx ratio of actual to predicted decrease of the merit (-inf: reject)."""
+        c = self.config
+        predicted, actual = j_pen - lin, j_pen - j_pen_new
+        tiny = c.cost_tol * max(1.0, abs(j_pen)) * 1e-3
+        if predicted <= tiny:  # the model predicts no decrease: stationary (accept unless it got worse)
+            ratio = 1.0 if actual >= -tiny else -np.inf
+        else:
+            ratio = actual / predicted
+        return ratio if np.isfinite(ratio) else -np.inf
+
+    def _next_radius(self, ratio: float, radius: float, step_tr: float) -> float:
+        """The SCvx radius update (and the second-order term's scale, see ``curvature_high``)."""
+        c = self.config
+        if ratio < c.rho0:  # reject: shrink below the step taken (a radius the step did not reach would
+            # return the same step again); below trust_radius_min means collapse
+            return max(min(radius, step_tr) * c.trust_shrink, c.trust_radius_min * 0.999)
+        if c.second_order and step_tr < (1.0 - 1e-3) * radius:  # the model's own curvature limited the
+            # step: fit the curvature scale to the ratio (over-curved -> ratio > 1)
+            if ratio > c.curvature_high:
+                self._hess_scale *= 0.5
+            elif ratio < c.rho2:
+                self._hess_scale = min(1.0, 2.0 * self._hess_scale)
+        if ratio < c.rho1:
+            return max(radius * c.trust_shrink, c.trust_radius_min)
+        if ratio >= c.rho2:
+            return min(radius * c.trust_grow, c.trust_radius_max)
+        return radius
+
     def _trust_step(self, xs: FloatArray, us: FloatArray, xn: FloatArray, un: FloatArray) -> float:
         """Infinity norm of a subproblem step in trust-region units (inputs divided by their scale)."""
         du = np.abs(un - us) / self._input_trust_scale(xs)
@@ -756,7 +790,9 @@ class SCPPlanner:
 
     def _soft_upper(self, xs: FloatArray) -> NDArray[np.bool_]:
         """(N+1, 6): True where the iterate is nearer the upper state limit (whose row is then soft)."""
-        mid = np.where(np.isfinite(self._xmin) & np.isfinite(self._xmax), 0.5 * (self._xmin + self._xmax), 0.0)
+        mid = np.where(
+            np.isfinite(self._xmin) & np.isfinite(self._xmax), 0.5 * (self._xmin + self._xmax), 0.0
+        )
         return np.broadcast_to(xs >= mid, xs.shape)
 
     def _soft_bound_rows(self, xs: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -1037,36 +1073,18 @@ class SCPPlanner:
             if adaptive:
                 j_pen_new = self._penalized_cost(xn, un, x_goal)
                 predicted = j_pen - lin
-                actual = j_pen - j_pen_new
-                tiny = c.cost_tol * max(1.0, abs(j_pen)) * 1e-3
-                if predicted <= tiny:  # model predicts no decrease: at a stationary point (accept
-                    ratio = 1.0 if actual >= -tiny else -np.inf  # unless it got worse)
-                else:
-                    ratio = actual / predicted
-                if not np.isfinite(ratio):
-                    ratio = -np.inf
+                ratio = self._ratio(j_pen, lin, j_pen_new)
                 self.last_trace.append(
                     {"it": it, "radius": r_used, "ratio": ratio, "j": j_new, "j_pen": j_pen_new,
-                     "pred": predicted, "act": actual, "vn": vn, "step": step, "gap": gap}
-                )
-                if ratio < c.rho0:  # reject, shrink (below the step taken: a radius the step did not
-                    # reach would return the same step again)
-                    radius = max(min(radius, step_tr) * c.trust_shrink, c.trust_radius_min * 0.999)
+                     "predicted": predicted, "actual": j_pen - j_pen_new, "v": vn, "step": step, "gap": gap}
+                )  # fmt: skip
+                radius = self._next_radius(ratio, radius, step_tr)
+                if ratio < c.rho0:  # rejected
                     if radius < c.trust_radius_min:
                         status, message = "failed", f"trust region collapsed below {c.trust_radius_min:g}"
                         break
                     continue
-                if ratio < c.rho1:
-                    radius = max(radius * c.trust_shrink, c.trust_radius_min)
-                elif ratio >= c.rho2:
-                    radius = min(radius * c.trust_grow, c.trust_radius_max)
                 j_pen = j_pen_new
-                if c.second_order and step_tr < (1.0 - 1e-3) * r_used:  # the model's own curvature
-                    # limited the step: fit the curvature scale to the ratio (over-curved -> > 1)
-                    if ratio > c.curvature_high:
-                        self._hess_scale *= 0.5
-                    elif ratio < c.rho2:
-                        self._hess_scale = min(1.0, 2.0 * self._hess_scale)
             xs, us, vnorm = xn, un, vn
             costs.append(j_new)
             clean = vnorm <= c.virtual_control_tol * c.N

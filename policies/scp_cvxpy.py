@@ -43,7 +43,9 @@ class CvxpySubproblem:
     ) -> None:  # fmt: skip
         self.config, self.m, self.rebuild, self.solver = config, int(m), bool(rebuild), solver
         lam = float(config.virtual_control_weight or 10.0)
-        self.slack_weights = np.full(self.m, lam) if slack_weights is None else np.asarray(slack_weights, float)
+        self.slack_weights = (
+            np.full(self.m, lam) if slack_weights is None else np.asarray(slack_weights, float)
+        )
         self.clean_rows = self.m if clean_rows is None else int(clean_rows)
         self.last_penalty = float("nan")  # lambda |v|_1 + w^T s of the last solve
         n = config.N
