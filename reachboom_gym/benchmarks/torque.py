@@ -3,11 +3,11 @@
 Convergence suite: per gravity preset, random start/goal pairs (seeded) that are both holdable at rest
 with 10 % torque margin (see :func:`reachboom_gym.model.safety.is_holdable`); the ``lagrangian`` SCP
 (defaults of :class:`policies.scp.ScpConfig` for torque models: SCvx trust region, L1 virtual
-control, gravity-compensating rollout guess, joint-speed limits, bending-moment constraint) plans each
-with at most 30 SCP iterations in total over two starts: first the inverse-dynamics guess
-(:func:`inverse_dynamics_guess`, up to 15 iterations), then, if that did not converge, the planner's
-own gravity-compensating rollout guess with the remaining iterations. A case *converges* when the
-planner says ``converged`` and re-simulating
+control, feedback rollouts, second-order term, joint-speed limits, bending-moment constraint) plans
+each with at most 30 SCP iterations in total: from the inverse-dynamics guess
+(:func:`inverse_dynamics_guess`) with all 30, and only if that ends early without converging
+(``failed`` / ``infeasible``), from the gravity-hold guess with what is left. A case *converges* when
+the planner says ``converged`` and re-simulating
 its inputs open loop through the nonlinear RK4 model from x0 lands within 1 cm (joint-space infinity
 norm of q, m or rad) of the planned end point. Iteration counts and wall times are reported as
 distributions (median, p90, max) and a histogram PNG.
@@ -109,6 +109,9 @@ def plan_case(planner: Any, x0: FloatArray, xg: FloatArray) -> dict[str, Any]:
     if not np.isfinite(resim):
         resim = float("inf")
     ok = bool(res.status == "converged" and resim <= RESIM_TOL)
+    ratios = [float(t["ratio"]) for t in getattr(planner, "last_trace", [])[-5:]]
+    costs = list(res.costs)
+    tail = (costs[-6] - costs[-1]) / abs(costs[-1]) if len(costs) >= 6 and costs[-1] != 0 else float("nan")
     return {
         "x0": x0.tolist(),
         "x_goal": xg.tolist(),
@@ -121,6 +124,9 @@ def plan_case(planner: Any, x0: FloatArray, xg: FloatArray) -> dict[str, Any]:
         "goal_error": float(np.max(np.abs(res.states[-1, :3] - xg[:3]))),
         "constraint_max": {k: float(v) for k, v in res.constraint_max.items()},
         "message": res.message,
+        "final_radius": float(res.next_trust_radius),
+        "last_ratios": ratios,
+        "cost_drop_last5": float(tail),
     }
 
 
@@ -328,12 +334,32 @@ def write_results(suites: dict[str, list[dict[str, Any]]], rows: list[Row], out:
         )
     lines += [
         "",
-        "Where the rest fail: almost all are `max_iterations`, a slow tail in which the SCvx trust",
-        "radius settles at 4e-3 to 3e-2 with the ratio of actual to predicted decrease between",
-        "rho1 = 0.25 and rho2 = 0.7, so J falls by ~1 % per iteration. The linearization is poor there",
-        "mainly in theta1's row: theta1dd = tau1 / M_11 with M_11 varying ~50x (only the armature when",
-        "the boom lies along z1, theta2 = pi/4), which the input trust scaling M_ii / dt eases but does",
-        "not remove. The few `failed` are trust-region collapses from starts near a joint stop.",
+        "The planner (see `policies/scp.py`): single shooting with a TV-LQR closed-loop rollout per",
+        "iterate (every iterate dynamically feasible), SCvx trust region, virtual control at 1e3 (with",
+        "feasible iterates it can only buy decreases a rollout cannot deliver), joint ranges and speed",
+        "limits as L1 rows charged exactly as in the merit (a rollout may sit a hair beyond a limit the",
+        "plan rides), the PSD part of the dynamics' Lagrangian curvature (from the last QP's duals) in the",
+        "QP, and the SCvx stationarity stop (model predicts < 1e-4 J with the trust region inactive).",
+        "",
+        "Cases that did not converge (generated): final trust radius, median SCvx ratio of the last five",
+        "subproblems, and how much J fell over the last five accepted iterations (a slow tail: still",
+        "falling when the 30 iterations ran out).",
+        "",
+        "| gravity | case | status | iterations | final radius | ratio (last 5) | J drop, last 5 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for g, recs in suites.items():
+        for i, r in enumerate(recs):
+            if r["converged"]:
+                continue
+            rat = r.get("last_ratios") or []
+            med = f"{float(np.median(rat)):.2f}" if rat else "-"
+            drop = r.get("cost_drop_last5", float("nan"))
+            rad = r.get("final_radius", float("nan"))
+            lines.append(
+                f"| {g} | {i} | {r['status']} | {r['iterations']} | {rad:.3g} | {med} | {100 * drop:.2f} % |"
+            )
+    lines += [
         "",
         "Re-simulation is through the planner's own discretization (dt 0.1 s, 1 RK4 substep), where a",
         "plan is exact (each accepted iterate is a closed-loop rollout). Open loop through the env's",
