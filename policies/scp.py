@@ -155,8 +155,12 @@ class ScpConfig:
             rollout iterate can sit a hair beyond a limit; as a hard bound the QP had to jump back with
             virtual control while the merit charged the violation, and the ratio test rejected every
             step however small (see :meth:`SCPPlanner._soft_bound_rows`).
-        rollout_margin: with ``soft_state_bounds``, the relative back-off of the QP's state limits, so a
-            rollout's tracking error (~1e-4 near convergence) stays inside the true limits.
+        rollout_margin, rollout_margin_min: with ``soft_state_bounds``, the QP's state limits sit twice
+            the latest accepted rollout's tracking error inside the true ones, between these fractions of
+            each half-range, so a rollout stays inside the true limits. A plan does not stop while its
+            back-off is over twice what the tracking error needs: a plan on backed-off limits costs more
+            (measured on the paper task: +0.14 % at a fixed 1e-3, +0.017 % at 1e-4), but a fixed 1e-4
+            converged less often on earth (70 % vs 87 % of 30 pairs).
         margin_weight: penalty of the back-off rows (small: the band is no violation, but the QP should
             plan inside it).
         second_order: add the PSD part of the Lagrangian curvature of the dynamics (stage blocks of
@@ -213,6 +217,7 @@ class ScpConfig:
     feedback_tol: float = 1e-2
     soft_state_bounds: bool | None = None
     rollout_margin: float = 1e-3
+    rollout_margin_min: float = 2.5e-4
     margin_weight: float = 0.1
     feedback_q: tuple[float, ...] | None = None
     second_order: bool | None = None
@@ -256,8 +261,9 @@ class ScpConfig:
             v = getattr(self, name)
             if v is not None and not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0 (or None), got {v!r}")
-        if not (0.0 <= self.rollout_margin < 0.1):
-            raise ValueError(f"rollout_margin must be in [0, 0.1), got {self.rollout_margin!r}")
+        for name in ("rollout_margin", "rollout_margin_min"):
+            if not (0.0 <= getattr(self, name) < 0.1):
+                raise ValueError(f"{name} must be in [0, 0.1), got {getattr(self, name)!r}")
         if not (np.isfinite(self.stationarity_tol) and self.stationarity_tol >= 0):
             raise ValueError(f"stationarity_tol must be finite and >= 0, got {self.stationarity_tol!r}")
         if self.feedback_q is not None:
@@ -425,6 +431,8 @@ class SCPPlanner:
         self._xmin = np.where(finite, mid - x_shrink * half, xmin)
         self._xmax = np.where(finite, mid + x_shrink * half, xmax)
         self._xlim = (xmin, xmax)  # the true state limits (the merit charges only their violation)
+        self._half, self._finite = half, finite
+        self._b_used = np.zeros(6)
         self._ubound = shrink * self._umax  # the QP's actuator bound
         self._wcur = self.stage_weights(None)  # state weights (N+1, 6) of the current plan call
         self._m_rows: int | None = None  # rows of the extra constraints, known after the first eval
@@ -788,6 +796,25 @@ class SCPPlanner:
         du = np.abs(un - us) / self._input_trust_scale(xs)
         return max(float(np.max(np.abs(xn[1:] - xs[1:]))), float(np.max(du)))
 
+    def _backoff(self, gap: float) -> FloatArray:
+        c = self.config
+        lo = max(c.limit_margin, min(c.rollout_margin_min, c.rollout_margin))
+        return np.clip(2.0 * gap, lo * self._half, c.rollout_margin * self._half)
+
+    def _backoff_loose(self, gap: float) -> bool:
+        """Whether the QP's back-off is over twice what the latest rollout's tracking error needs (a
+        plan on backed-off limits costs more than the true optimum: 0.14 % on the paper task at 1e-3)."""
+        return bool(self.config.soft_state_bounds and np.any(self._b_used > 2.0 * self._backoff(gap) + 1e-15))
+
+    def _set_backoff(self, gap: float) -> None:
+        """The QP's state limits backed off by 2 gap (the rollouts' tracking error), within
+        [rollout_margin_min, rollout_margin] of each half-range (``soft_state_bounds`` only)."""
+        b = self._backoff(gap)
+        self._b_used = b
+        lo, hi = self._xlim
+        self._xmin = np.where(self._finite, lo + b, lo)
+        self._xmax = np.where(self._finite, hi - b, hi)
+
     def _soft_upper(self, xs: FloatArray) -> NDArray[np.bool_]:
         """(N+1, 6): True where the iterate is nearer the upper state limit (whose row is then soft)."""
         mid = np.where(
@@ -1043,7 +1070,10 @@ class SCPPlanner:
         adaptive = c.trust_region == "adaptive"
         # (not with OSQP: ADMM's answer is only eps-accurate, so "inside the trust region" proves nothing)
         exact_model = c.stop_when_exact and c.dynamics == "accel" and not c.constraints and c.solver != "osqp"
+        if c.soft_state_bounds:
+            self._set_backoff(np.inf)  # the full rollout_margin until the rollouts track closely
         j_pen = self._penalized_cost(xs, us, x_goal) if adaptive else float("nan")
+        gap_acc = np.inf
         j_prev = float("nan")
         costs: list[float] = []
         radii: list[float] = []
@@ -1060,6 +1090,9 @@ class SCPPlanner:
             it += 1
             radii.append(radius)
             r_used = radius
+            if c.soft_state_bounds and adaptive and np.isfinite(gap_acc):
+                self._set_backoff(gap_acc)  # the merit changes with it: re-evaluate the iterate's
+                j_pen = self._penalized_cost(xs, us, x_goal)
             st, xn, un, lin, vn, t = self.solve_subproblem(x0, x_goal, xs, us, radius)
             qp_times.append(t)
             if st != "solved":
@@ -1085,6 +1118,7 @@ class SCPPlanner:
                         break
                     continue
                 j_pen = j_pen_new
+                gap_acc = gap
             xs, us, vnorm = xn, un, vn
             costs.append(j_new)
             clean = vnorm <= c.virtual_control_tol * c.N
@@ -1101,7 +1135,7 @@ class SCPPlanner:
                 )
                 settled = (settled and predicted < c.cost_tol) or stationary
             j_prev = j_new
-            if clean and (settled or moved_little):
+            if clean and (settled or moved_little) and not (adaptive and self._backoff_loose(gap_acc)):
                 status, message = "converged", f"converged in {it} iterations"
                 break
             if clean and exact_model and step < r_used * (1.0 - 1e-6):
