@@ -817,9 +817,8 @@ class SCPPlanner:
 
     def _soft_upper(self, xs: FloatArray) -> NDArray[np.bool_]:
         """(N+1, 6): True where the iterate is nearer the upper state limit (whose row is then soft)."""
-        mid = np.where(
-            np.isfinite(self._xmin) & np.isfinite(self._xmax), 0.5 * (self._xmin + self._xmax), 0.0
-        )
+        fin = np.isfinite(self._xmin) & np.isfinite(self._xmax)
+        mid = 0.5 * (np.where(fin, self._xmin, 0.0) + np.where(fin, self._xmax, 0.0))
         return np.broadcast_to(xs >= mid, xs.shape)
 
     def _soft_bound_rows(self, xs: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -831,7 +830,7 @@ class SCPPlanner:
         inside with virtual control, its model cost charged nothing for the violation the merit charges,
         and the ratio test rejected every step however small (measured: trust-region collapse on
         earth). Soft rows with the merit's own penalty make the model agree with the merit at the
-        iterate, as SCvx needs. Infinite limits give an inactive row (g = -1e9).
+        iterate, as SCvx needs. An infinite limit gives an empty row (0 <= 1).
         """
         upper = self._soft_upper(xs)
         sign = np.where(upper, 1.0, -1.0)
@@ -841,7 +840,7 @@ class SCPPlanner:
         for lo, hi in (self._xlim, (self._xmin, self._xmax)):
             lim = np.where(upper, hi, lo)
             fin = np.isfinite(lim)
-            gs.append(np.where(fin, sign * (xs - np.where(fin, lim, 0.0)), -1e9))
+            gs.append(np.where(fin, sign * (xs - np.where(fin, lim, 0.0)), -1.0))
             gx = np.zeros((n1, 6, 6))
             gx[:, idx, idx] = np.where(fin, sign, 0.0)
             gxs.append(gx)
