@@ -1072,7 +1072,7 @@ class SCPPlanner:
         if c.soft_state_bounds:
             self._set_backoff(np.inf)  # the full rollout_margin until the rollouts track closely
         j_pen = self._penalized_cost(xs, us, x_goal) if adaptive else float("nan")
-        gap_acc = np.inf
+        gap_acc, polishing = np.inf, False
         j_prev = float("nan")
         costs: list[float] = []
         radii: list[float] = []
@@ -1089,7 +1089,7 @@ class SCPPlanner:
             it += 1
             radii.append(radius)
             r_used = radius
-            if c.soft_state_bounds and adaptive and np.isfinite(gap_acc):
+            if polishing and np.isfinite(gap_acc):
                 self._set_backoff(gap_acc)  # the merit changes with it: re-evaluate the iterate's
                 j_pen = self._penalized_cost(xs, us, x_goal)
             st, xn, un, lin, vn, t = self.solve_subproblem(x0, x_goal, xs, us, radius)
@@ -1134,9 +1134,12 @@ class SCPPlanner:
                 )
                 settled = (settled and predicted < c.cost_tol) or stationary
             j_prev = j_new
-            if clean and (settled or moved_little) and not (adaptive and self._backoff_loose(gap_acc)):
-                status, message = "converged", f"converged in {it} iterations"
-                break
+            if clean and (settled or moved_little):
+                if adaptive and self._backoff_loose(gap_acc):  # converged on backed-off limits: polish
+                    polishing = True  # with the back-off the tracking error needs (cheaper plan)
+                else:
+                    status, message = "converged", f"converged in {it} iterations"
+                    break
             if clean and exact_model and step < r_used * (1.0 - 1e-6):
                 status, message = "converged", f"converged in {it} iterations (trust region inactive, exact)"
                 break
