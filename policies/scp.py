@@ -24,6 +24,17 @@ Virtual control v_k (an L1-penalized additive input on every dynamics row) keeps
 feasible; it is on by default for torque models. A plan only counts as ``converged`` when its virtual
 control is below ``virtual_control_tol`` and its linearized constraints hold; otherwise the status
 says what happened (``max_iterations``, ``infeasible``, ``failed``).
+
+Torque models (defaults, each measured on the seeded suite of ``reachboom_gym.benchmarks.torque``):
+every iterate is a TV-LQR closed-loop rollout of the subproblem's solution (``feedback_rollout``), so
+the SCvx merit is the true cost plus the violations of the true limits, and the convex model is made
+to agree with it at the iterate: the state limits are soft rows with the merit's own weights
+(``soft_state_bounds``), backed off by the rollouts' tracking error (``rollout_margin``); the QP adds
+the PSD part of the dynamics' Lagrangian curvature from the previous QP's duals (``second_order``);
+the loop stops at SCvx stationarity (``stationarity_tol``: the model, its trust region inactive,
+predicts almost no decrease) and the accepted iterate lies within every true limit. The per-iteration
+record of the adaptive loop (radius, ratio, J, predicted and actual decrease, rollout gap) is kept
+in ``SCPPlanner.last_trace`` for diagnosis.
 """
 
 from __future__ import annotations
@@ -155,12 +166,16 @@ class ScpConfig:
             rollout iterate can sit a hair beyond a limit; as a hard bound the QP had to jump back with
             virtual control while the merit charged the violation, and the ratio test rejected every
             step however small (see :meth:`SCPPlanner._soft_bound_rows`).
-        rollout_margin, rollout_margin_min: with ``soft_state_bounds``, the QP's state limits sit twice
-            the latest accepted rollout's tracking error inside the true ones, between these fractions of
-            each half-range, so a rollout stays inside the true limits. A plan does not stop while its
-            back-off is over twice what the tracking error needs: a plan on backed-off limits costs more
-            (measured on the paper task: +0.14 % at a fixed 1e-3, +0.017 % at 1e-4), but a fixed 1e-4
-            converged less often on earth (70 % vs 87 % of 30 pairs).
+        rollout_margin: with ``soft_state_bounds``, the QP's state limits sit this fraction of each
+            half-range inside the true ones, so a rollout's tracking error stays inside the true limits
+            (measured on 30 earth pairs: 87 % converged at 1e-3, 70 % at 1e-4). The plan is then the
+            optimum of the slightly tighter problem: +0.14 % in cost on the paper task, whose boom rides
+            its speed limit.
+        polish, rollout_margin_min: with ``polish``, a plan converged on backed-off limits goes on with
+            the back-off cut to twice the latest rollout's tracking error (at least rollout_margin_min of
+            each half-range) until it is no longer loose: the paper task then ends within 0.035 % of the
+            true-limit optimum (6 iterations instead of 4). Off by default: the extra iterations pushed
+            suite cases past the 30-iteration cap (measured on 30 earth pairs: 77 % vs 87 %).
         margin_weight: penalty of the back-off rows (small: the band is no violation, but the QP should
             plan inside it).
         second_order: add the PSD part of the Lagrangian curvature of the dynamics (stage blocks of
@@ -218,6 +233,7 @@ class ScpConfig:
     soft_state_bounds: bool | None = None
     rollout_margin: float = 1e-3
     rollout_margin_min: float = 2.5e-4
+    polish: bool = False
     margin_weight: float = 0.1
     feedback_q: tuple[float, ...] | None = None
     second_order: bool | None = None
@@ -1135,7 +1151,7 @@ class SCPPlanner:
                 settled = (settled and predicted < c.cost_tol) or stationary
             j_prev = j_new
             if clean and (settled or moved_little):
-                if adaptive and self._backoff_loose(gap_acc):  # converged on backed-off limits: polish
+                if c.polish and adaptive and self._backoff_loose(gap_acc):  # converged on backed-off limits
                     polishing = True  # with the back-off the tracking error needs (cheaper plan)
                 else:
                     status, message = "converged", f"converged in {it} iterations"
