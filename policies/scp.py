@@ -458,6 +458,7 @@ class SCPPlanner:
         self.last_trace: list[dict[str, float]] = []
         self._hess_scale = 1.0  # adaptive scale of the second-order term within one plan call
         self._slack_weight = float(c.slack_weight or 10.0)
+        self._lam_s = self._slack_weight  # raised within a plan call if a limit stays violated
         self._vc_weight = float(c.virtual_control_weight or 10.0)
 
     @classmethod
@@ -668,7 +669,7 @@ class SCPPlanner:
         return float(np.sum(self._wcur * (xs - x_goal) ** 2) + np.sum(self._r * us**2))
 
     def _penalized_cost(self, xs: FloatArray, us: FloatArray, x_goal: FloatArray) -> float:
-        lam, lam_s = self._vc_weight, self._slack_weight
+        lam, lam_s = self._vc_weight, self._lam_s
         if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
             return float("inf")  # a diverged rollout: rejected by the ratio test
         j = self._cost(xs, us, x_goal)
@@ -777,6 +778,40 @@ class SCPPlanner:
         ulo = np.maximum(uc - ru, -ub)
         uhi = np.minimum(uc + ru, ub)
         return np.concatenate((xlo.ravel(), ulo.ravel())), np.concatenate((xhi.ravel(), uhi.ravel()))
+
+    def _reset_plan_state(self) -> None:
+        """Per-call state of :meth:`plan`: trace, curvature scale, multipliers, back-off, slack weight."""
+        self.last_trace = []
+        self._hess_scale = 1.0
+        if isinstance(self._qp, _BlockHessianQP):
+            self._qp.last_y = None  # the previous plan's multipliers belong to another problem
+        if self.config.soft_state_bounds:
+            self._set_backoff(np.inf)  # the full rollout_margin
+        self._lam_s = self._slack_weight
+
+    def _stationary(
+        self, settled: bool, predicted: float, j_pen: float, step_tr: float, r_used: float
+    ) -> bool:
+        """SCvx stationarity: the convex model, its trust region inactive, predicts almost no decrease;
+        and a small cost change only counts when the model agrees (not merely a small radius)."""
+        c = self.config
+        stationary = (
+            predicted <= c.cost_tol + c.stationarity_tol * abs(j_pen) and step_tr < (1.0 - 1e-3) * r_used
+        )
+        return bool((settled and predicted < c.cost_tol) or stationary)
+
+    def _raise_penalty(self, xs: FloatArray, us: FloatArray) -> bool:
+        """At a stationary point still beyond a true limit the L1 penalty is below that limit's multiplier
+        (not exact, e.g. a goal outside the joint range): raise it x10 (as exact-penalty SQP does)."""
+        c = self.config
+        if (
+            c.soft_state_bounds
+            and self._violation(xs, us) > c.virtual_control_tol * c.N
+            and self._lam_s < 1e5
+        ):
+            self._lam_s *= 10.0
+            return True
+        return False
 
     def _ratio(self, j_pen: float, lin: float, j_pen_new: float) -> float:
         """SCvx ratio of actual to predicted decrease of the merit (-inf: reject)."""
@@ -903,7 +938,7 @@ class SCPPlanner:
         """
         c = self.config
         lam = self._vc_weight if weight is None else float(weight)
-        lam_s = self._slack_weight if weight is None else float(weight)
+        lam_s = self._lam_s if weight is None else float(weight)
         a, b, cc = self._linearize(xs, us)
         self._last_ab = (a, b)
         g, gx, gu = self._eval_constraints(xs, us)
@@ -1085,8 +1120,7 @@ class SCPPlanner:
         adaptive = c.trust_region == "adaptive"
         # (not with OSQP: ADMM's answer is only eps-accurate, so "inside the trust region" proves nothing)
         exact_model = c.stop_when_exact and c.dynamics == "accel" and not c.constraints and c.solver != "osqp"
-        if c.soft_state_bounds:
-            self._set_backoff(np.inf)  # the full rollout_margin until the rollouts track closely
+        self._reset_plan_state()
         j_pen = self._penalized_cost(xs, us, x_goal) if adaptive else float("nan")
         gap_acc, polishing = np.inf, False
         j_prev = float("nan")
@@ -1097,15 +1131,11 @@ class SCPPlanner:
         status, message = "max_iterations", f"stopped after {iters_cap} iterations"
         gap = 0.0
         it = 0
-        self.last_trace = []
-        self._hess_scale = 1.0
-        if isinstance(self._qp, _BlockHessianQP):
-            self._qp.last_y = None  # the previous plan's multipliers belong to another problem
         while it < iters_cap:
             it += 1
             radii.append(radius)
             r_used = radius
-            if polishing and np.isfinite(gap_acc):
+            if polishing:
                 self._set_backoff(gap_acc)  # the merit changes with it: re-evaluate the iterate's
                 j_pen = self._penalized_cost(xs, us, x_goal)
             st, xn, un, lin, vn, t = self.solve_subproblem(x0, x_goal, xs, us, radius)
@@ -1142,13 +1172,9 @@ class SCPPlanner:
             moved_little = step < c.step_tol
             settled = np.isfinite(j_prev) and abs(j_new - j_prev) < c.cost_tol
             if adaptive:
-                # SCvx stationarity: the convex model, its trust region inactive, predicts almost no
-                # decrease; and a small cost change only counts when the model agrees (not a small radius)
-                stationary = (
-                    predicted <= c.cost_tol + c.stationarity_tol * abs(j_pen)
-                    and step_tr < (1.0 - 1e-3) * r_used
-                )
-                settled = (settled and predicted < c.cost_tol) or stationary
+                settled = self._stationary(settled, predicted, j_pen, step_tr, r_used)
+                if (settled or moved_little) and not clean and self._raise_penalty(xs, us):
+                    j_pen = self._penalized_cost(xs, us, x_goal)
             j_prev = j_new
             if clean and (settled or moved_little):
                 if c.polish and adaptive and self._backoff_loose(gap_acc):  # converged on backed-off limits

@@ -53,11 +53,17 @@ def test_reference_is_feasible_and_independent_of_its_guess() -> None:
 
 
 def test_paper_task_matches_ipopt_local_optimum() -> None:
-    """lagrangian, mars, the authors' weights, N = 100, dt = 0.1: SCP cost = IPOPT cost to 0.1 %."""
+    """lagrangian, mars, the authors' weights, N = 100, dt = 0.1: SCP cost = IPOPT cost to 0.1 %.
+
+    With ``polish`` (the QP's state-limit back-off released once converged, see ScpConfig); the default
+    plan keeps a 1e-3 back-off on the speed limit the boom rides and costs a little more."""
     x0, xg = paper_task(MARS)
-    planner = make_planner(MARS, "lagrangian")
+    planner = make_planner(MARS, "lagrangian", polish=True)
     res = planner.plan(x0, xg)
     assert res.status == "converged"
+    default = make_planner(MARS, "lagrangian").plan(x0, xg)
+    assert default.status == "converged"
+    assert res.cost <= default.cost + 1e-9 <= 1.003 * res.cost
     ref = solve_reference(
         x0, xg, MARS, "lagrangian", qd_max=MARS.qd_max, bending_moment_max=MARS.bending_moment_max
     )
@@ -76,7 +82,8 @@ def test_speed_limit_binds_and_changes_the_plan() -> None:
     qd_max = np.asarray(MARS.qd_max)
     assert np.max(np.abs(free.states[:, 5])) > 1.2 * qd_max[2]  # the boom would deploy faster ...
     assert np.max(np.abs(held.states[:, 3:]) - qd_max) <= 1e-6  # ... but is held at its motor's speed
-    assert held.constraint_max["qd_max"] > -1e-4  # active
+    # active: at the limit less the QP's back-off (rollout_margin of the limit, see ScpConfig)
+    assert held.constraint_max["qd_max"] > -1.5 * ScpConfig().rollout_margin * qd_max[2]
     assert held.cost > free.cost
 
 
