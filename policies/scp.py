@@ -818,8 +818,10 @@ class SCPPlanner:
         c = self.config
         predicted, actual = j_pen - lin, j_pen - j_pen_new
         tiny = c.cost_tol * max(1.0, abs(j_pen)) * 1e-3
-        if predicted <= tiny:  # the model predicts no decrease: stationary (accept unless it got worse)
-            ratio = 1.0 if actual >= -tiny else -np.inf
+        if predicted <= tiny:  # the model predicts no decrease: stationary; accept unless it got worse
+            # (without soft state bounds a first iterate beyond the QP's hard bounds makes the model
+            # inconsistent, predicted < 0, and such a step is taken as the old rule did)
+            ratio = 1.0 if actual >= -tiny or not c.soft_state_bounds else -np.inf
         else:
             ratio = actual / predicted
         return ratio if np.isfinite(ratio) else -np.inf
