@@ -131,7 +131,7 @@ class ScpConfig:
             stalled the SCvx radius at 1e-2 there).
         slack_weight: L1 penalty of the slacks of the extra constraints and of the true state limits
             (``soft_state_bounds``), in the QP and the merit alike; None -> 10 with ``feedback_rollout``,
-            else ``virtual_control_weight`` (one shared weight, as before).
+            else (still None when resolved) ``virtual_control_weight``: one shared weight, as before.
         virtual_control_tol: a converged plan has sum |v|_1 + |s|_1 <= virtual_control_tol * N.
         initial_guess: ``rollout`` (zero accel / gravity-compensating torque held from x0: dynamically
             feasible, so the first trust region always contains a feasible point) or ``straight``
@@ -324,7 +324,7 @@ class ScpConfig:
         return replace(
             self,
             virtual_control_weight=vcw,
-            slack_weight=self.slack_weight or (10.0 if fb else vcw),
+            slack_weight=self.slack_weight or (10.0 if fb else None),
             feedback_q=self.feedback_q
             if self.feedback_q is not None
             else ((1.0,) * 6 if fb and t else self.Q),
@@ -457,7 +457,7 @@ class SCPPlanner:
         self.last_qp_solution: FloatArray | None = None
         self.last_trace: list[dict[str, float]] = []
         self._hess_scale = 1.0  # adaptive scale of the second-order term within one plan call
-        self._slack_weight = float(c.slack_weight or 10.0)
+        self._slack_weight = float(c.slack_weight or c.virtual_control_weight or 10.0)
         self._lam_s = self._slack_weight  # raised within a plan call if a limit stays violated
         self._vc_weight = float(c.virtual_control_weight or 10.0)
 
