@@ -695,7 +695,11 @@ class SCPPlanner:
                 a_mask, b_mask = a != 0, b != 0
             else:
                 a_mask, b_mask = np.ones((6, 6), bool), np.ones((6, 3), bool)
-            cls = _BlockHessianQP if c.second_order else SparseScpQP
+            g_mask = np.ones((m, 9), bool)
+            if c.soft_state_bounds:  # the state-limit rows (the last 12) touch one state entry each
+                g_mask[m - 12 :] = False
+                g_mask[m - 12 :, :6] = np.vstack((np.eye(6, dtype=bool),) * 2)
+            cls = _BlockHessianQP if c.second_order else _MaskedRowsQP
             self._qp = cls(
                 c.N,
                 m,
@@ -705,6 +709,7 @@ class SCPPlanner:
                 b_mask,
                 c.solver,
                 float(c.solver_eps or 1e-9),
+                g_mask=g_mask,
             )
             self._set_static_cost(self._qp)
         return self._qp
@@ -1238,7 +1243,58 @@ def _env_config(env: Any) -> EnvConfig:
     return cfg
 
 
-class _BlockHessianQP(SparseScpQP):
+class _MaskedRowsQP(SparseScpQP):
+    """:class:`policies.qp.SparseScpQP` whose constraint rows store only their structural non-zeros.
+
+    ``g_mask`` (m, 9): which of a row's (x_k (6), u_k (3)) entries can be non-zero, per row of a stage
+    (the soft state-limit rows touch one state each; as dense rows they made PIQP's solve 2.5x slower
+    on the paper task, measured 52 vs 21 ms).
+    """
+
+    def __init__(self, *args: Any, g_mask: NDArray[np.bool_] | None = None, **kwargs: Any) -> None:
+        m = int(args[1]) if len(args) > 1 else int(kwargs["n_con"])
+        self._g_mask = np.ones((m, 9), bool) if g_mask is None else np.asarray(g_mask, bool)
+        if self._g_mask.shape != (m, 9):
+            raise ValueError(f"g_mask must be ({m}, 9), got {self._g_mask.shape}")
+        super().__init__(*args, **kwargs)
+
+    def _build_inequalities(self) -> None:
+        n, m = self.N, self.m
+        rn = m * (n + 1)
+        ks = np.repeat(np.arange(n + 1), m)  # stage of each row
+        r = np.arange(rn)
+        ku = np.minimum(ks, n - 1)  # the last stage reuses u_{N-1}
+        cols_all = np.concatenate(
+            (self.ix + 6 * ks[:, None] + np.arange(6), self.iu + 3 * ku[:, None] + np.arange(3)), axis=1
+        )  # (rows, 9)
+        sel = self._g_mask[np.tile(np.arange(m), n + 1)] if m else np.zeros((0, 9), bool)
+        self._g_sel = sel
+        rows = [np.broadcast_to(r[:, None], (rn, 9))[sel]]
+        cols = [cols_all[sel]]
+        vals = [np.zeros(int(sel.sum()))]
+        if self.ns:
+            rows.append(r)
+            cols.append(self.is_ + r)
+            vals.append(-np.ones(rn))
+        self._g_rows = np.concatenate(rows)
+        self._g_cols = np.concatenate(cols)
+        self._g_vals = np.concatenate(vals)
+        self.G = _Pattern(self._g_rows, self._g_cols, (rn, self.n))
+        self.G.set(self._g_vals)
+
+    def set_constraints(self, gx: FloatArray, gu: FloatArray, rhs: FloatArray) -> None:
+        """Write Gx (N+1, m, 6), Gu (N+1, m, 3) (entries outside ``g_mask`` must be 0) and rhs (N+1, m)."""
+        if self.m == 0:
+            return
+        full = np.concatenate((gx.reshape(-1, 6), gu.reshape(-1, 3)), axis=1)
+        k = int(self._g_sel.sum())
+        self._g_vals[:k] = full[self._g_sel]
+        self.G.set(self._g_vals)
+        self._matrices_dirty = True
+        self.g_hi[:] = rhs.reshape(-1)
+
+
+class _BlockHessianQP(_MaskedRowsQP):
     """:class:`policies.qp.SparseScpQP` with dense 9x9 Hessian blocks on each stage's (x_k, u_k).
 
     The pattern (blocks for k < N plus the diagonal of every other unknown) is fixed at construction;
