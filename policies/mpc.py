@@ -290,7 +290,7 @@ class MPCPolicy(BasePolicy):
         ``virtual_control_tol * N``). If none is, the last attempt is returned with status ``failed``
         and a message saying so (the policy then brakes and re-plans cold on the next step).
         """
-        weights = self.cold_weights or (self.planner.config.virtual_control_weight,)
+        weights = self.cold_weights or (float(self.planner.config.virtual_control_weight or 10.0),)
         res: ScpResult | None = None
         tried: list[str] = []
         for i, w in enumerate(weights):
