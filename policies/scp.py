@@ -165,7 +165,8 @@ class ScpConfig:
             each range stays a hard bound. None -> on with ``feedback_rollout`` and virtual control. A
             rollout iterate can sit a hair beyond a limit; as a hard bound the QP had to jump back with
             virtual control while the merit charged the violation, and the ratio test rejected every
-            step however small (see :meth:`SCPPlanner._soft_bound_rows`).
+            step however small (see :meth:`SCPPlanner._soft_bound_rows`). Cost: 12 more rows and slacks
+            per stage; PIQP's solve on the paper task 6.5 -> 13.6 ms (rows stored sparse).
         rollout_margin: with ``soft_state_bounds``, the QP's state limits sit this fraction of each
             half-range inside the true ones, so a rollout's tracking error stays inside the true limits
             (measured on 30 earth pairs: 87 % converged at 1e-3, 70 % at 1e-4). The plan is then the
@@ -183,7 +184,8 @@ class ScpConfig:
             :meth:`SCPPlanner._lagrangian_hessian`) to the QP, and to the model the ratio test uses.
             None -> on with ``feedback_rollout``; PIQP only. First-order SCP's slow tail on the loaded
             boom (ratio ~0.4 at radius ~1e-2, J -0.5 %/iteration) is this missing curvature (measured on
-            30 earth pairs: 87 % vs 77 % converged within 30 iterations; ~15 % more time per iteration).
+            30 earth pairs: 87 % vs 77 % converged within 30 iterations). Cost: ~8 ms per iteration on
+            the paper task (the batched linearize of 9 N perturbed points and the eigendecompositions).
         curvature_high: when the model's own curvature (not the trust region) limited an accepted step
             and its ratio exceeded this, the model is over-curved (the PSD projection drops negative
             curvature): the second-order term's scale halves; it doubles back (up to 1) below rho2.
