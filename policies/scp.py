@@ -24,6 +24,17 @@ Virtual control v_k (an L1-penalized additive input on every dynamics row) keeps
 feasible; it is on by default for torque models. A plan only counts as ``converged`` when its virtual
 control is below ``virtual_control_tol`` and its linearized constraints hold; otherwise the status
 says what happened (``max_iterations``, ``infeasible``, ``failed``).
+
+Torque models (defaults, each measured on the seeded suite of ``reachboom_gym.benchmarks.torque``):
+every iterate is a TV-LQR closed-loop rollout of the subproblem's solution (``feedback_rollout``), so
+the SCvx merit is the true cost plus the violations of the true limits, and the convex model is made
+to agree with it at the iterate: the state limits are soft rows with the merit's own weights
+(``soft_state_bounds``), backed off by the rollouts' tracking error (``rollout_margin``); the QP adds
+the PSD part of the dynamics' Lagrangian curvature from the previous QP's duals (``second_order``);
+the loop stops at SCvx stationarity (``stationarity_tol``: the model, its trust region inactive,
+predicts almost no decrease) and the accepted iterate lies within every true limit. The per-iteration
+record of the adaptive loop (radius, ratio, J, predicted and actual decrease, rollout gap) is kept
+in ``SCPPlanner.last_trace`` for diagnosis.
 """
 
 from __future__ import annotations
@@ -35,7 +46,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from policies.qp import QP_SOLVERS, SparseScpQP
+from policies.qp import QP_SOLVERS, SparseScpQP, _Pattern
 from reachboom_gym.config import EnvConfig
 from reachboom_gym.model import (
     BoomParams,
@@ -98,14 +109,29 @@ class ScpConfig:
         trust_radius: infinity-norm trust-region radius (state and input entries, SI units).
         trust_region: ``fixed`` (paper) or ``adaptive`` (SCvx); None -> fixed for accel, else adaptive.
         trust_radius_min, trust_radius_max: adaptive radius bounds.
-        rho0, rho1, rho2: SCvx accept / shrink / grow thresholds; shrink by 1/2, grow by 2.
-        cost_tol: stop when |J_i - J_{i-1}| < cost_tol (absolute, the paper's 1e-6).
+        rho0, rho1, rho2: SCvx accept / shrink / grow thresholds.
+        trust_grow, trust_shrink: radius factors on a good (ratio >= rho2) / poor (< rho1) step. A rejected
+            step shrinks the radius to ``trust_shrink`` times the step it took (in trust-region units), not
+            the radius: a radius the step did not reach would return the same step again (measured: five
+            identical rejected iterations in a row on earth).
+        cost_tol: stop when |J_i - J_{i-1}| < cost_tol (absolute, the paper's 1e-6); in ``adaptive`` mode
+            only if the model's predicted decrease is below it as well (a small cost change at a small
+            trust radius is not convergence).
+        stationarity_tol: ``adaptive`` mode also stops when the convex model, its trust region inactive
+            (the step shorter than the radius), predicts a decrease below cost_tol + stationarity_tol * J:
+            the standard SCvx stationarity test, relative so it means the same for J = 0.2 and J = 8.
         step_tol: ... or when the iterate moves less than this (infinity norm).
         max_iterations: SCP iteration cap.
         speed_limits: bound |qd| <= params.qd_max; None -> off for accel, on for torque models.
         virtual_control: L1-penalized virtual control; None -> off for accel, on for torque models.
-        virtual_control_weight: its penalty lambda (also on the constraint slacks). 10 measured best on
-            the lagrangian reach task (9 iterations; 1e3 stalls the SCvx radius at 1e-2).
+        virtual_control_weight: its penalty lambda; None -> 1e3 with ``feedback_rollout`` (every iterate
+            is then dynamically feasible, so v only lets the model buy decreases the rollout cannot
+            deliver: at 10 the QP moved d3 by v at 10 per metre and the ratio test rejected every step,
+            measured trust-region collapse on earth), else 10 (multiple shooting, e.g. the MPC; 1e3
+            stalled the SCvx radius at 1e-2 there).
+        slack_weight: L1 penalty of the slacks of the extra constraints and of the true state limits
+            (``soft_state_bounds``), in the QP and the merit alike; None -> 10 with ``feedback_rollout``,
+            else (still None when resolved) ``virtual_control_weight``: one shared weight, as before.
         virtual_control_tol: a converged plan has sum |v|_1 + |s|_1 <= virtual_control_tol * N.
         initial_guess: ``rollout`` (zero accel / gravity-compensating torque held from x0: dynamically
             feasible, so the first trust region always contains a feasible point) or ``straight``
@@ -127,6 +153,42 @@ class ScpConfig:
             (mars) to ~1e14 (earth). None -> on for torque models, off for accel.
         feedback_tol: a plan whose last closed-loop rollout left the subproblem's solution by more than this
             (infinity norm over states, SI units) is not ``converged`` (status ``failed``).
+        feedback_q: stage-state weights (6,) of the TV-LQR gains of the feedback rollouts (terminal P and
+            input R as in the cost); None -> 1 on every state for torque models with ``feedback_rollout``,
+            else Q. The cost's Q (0.0002 on the boom speed) barely corrects mid-trajectory deviations, so
+            a rollout drifted ~1e-3 off the QP's plan and over the speed limits the plan rides; tighter
+            tracking made the SCvx model and the merit agree (measured on 30 earth pairs: 87 % vs 77 %
+            converged with Q).
+        soft_state_bounds: joint ranges and speed limits as L1-penalized rows (two per component and
+            stage: at the true limit with ``slack_weight``, at the ``rollout_margin`` back-off with
+            ``margin_weight``), charged the same in the merit, instead of hard QP bounds; the far side of
+            each range stays a hard bound. None -> on with ``feedback_rollout`` and virtual control. A
+            rollout iterate can sit a hair beyond a limit; as a hard bound the QP had to jump back with
+            virtual control while the merit charged the violation, and the ratio test rejected every
+            step however small (see :meth:`SCPPlanner._soft_bound_rows`). Cost: 12 more rows and slacks
+            per stage; PIQP's solve on the paper task 6.5 -> 13.6 ms (rows stored sparse).
+        rollout_margin: with ``soft_state_bounds``, the QP's state limits sit this fraction of each
+            half-range inside the true ones, so a rollout's tracking error stays inside the true limits
+            (measured on 30 earth pairs: 87 % converged at 1e-3, 70 % at 1e-4). The plan is then the
+            optimum of the slightly tighter problem: +0.14 % in cost on the paper task, whose boom rides
+            its speed limit.
+        polish, rollout_margin_min: with ``polish``, a plan converged on backed-off limits goes on with
+            the back-off cut to twice the latest rollout's tracking error (at least rollout_margin_min of
+            each half-range) until it is no longer loose: the paper task then ends within 0.035 % of the
+            true-limit optimum (6 iterations instead of 4). Off by default: the extra iterations pushed
+            suite cases past the 30-iteration cap (measured on 30 earth pairs: 77 % vs 87 %).
+        margin_weight: penalty of the back-off rows (small: the band is no violation, but the QP should
+            plan inside it).
+        second_order: add the PSD part of the Lagrangian curvature of the dynamics (stage blocks of
+            sum_i lambda_i d2 f_d,i / dz^2 from the previous QP's duals, see
+            :meth:`SCPPlanner._lagrangian_hessian`) to the QP, and to the model the ratio test uses.
+            None -> on with ``feedback_rollout``; PIQP only. First-order SCP's slow tail on the loaded
+            boom (ratio ~0.4 at radius ~1e-2, J -0.5 %/iteration) is this missing curvature (measured on
+            30 earth pairs: 87 % vs 77 % converged within 30 iterations). Cost: ~8 ms per iteration on
+            the paper task (the batched linearize of 9 N perturbed points and the eigendecompositions).
+        curvature_high: when the model's own curvature (not the trust region) limited an accepted step
+            and its ratio exceeded this, the model is over-curved (the PSD projection drops negative
+            curvature): the second-order term's scale halves; it doubles back (up to 1) below rho2.
         stop_when_exact: for ``accel`` without extra constraints (an exactly linear problem), also stop
             as soon as the trust region is inactive at the subproblem's solution: that solution then
             satisfies the KKT conditions of the whole problem, so it is the optimum (interior-point
@@ -151,12 +213,16 @@ class ScpConfig:
     rho0: float = 0.0
     rho1: float = 0.25
     rho2: float = 0.7
+    trust_grow: float = 2.0
+    trust_shrink: float = 0.5
     cost_tol: float = 1e-6
+    stationarity_tol: float = 1e-4
     step_tol: float = 1e-6
     max_iterations: int = 50
     speed_limits: bool | None = None
     virtual_control: bool | None = None
-    virtual_control_weight: float = 10.0
+    virtual_control_weight: float | None = None
+    slack_weight: float | None = None
     virtual_control_tol: float = 1e-6
     initial_guess: str | None = None
     solver: str = "piqp"
@@ -166,6 +232,14 @@ class ScpConfig:
     final_rollout: bool | None = None
     input_trust_scaling: bool = True
     feedback_tol: float = 1e-2
+    soft_state_bounds: bool | None = None
+    rollout_margin: float = 1e-3
+    rollout_margin_min: float = 2.5e-4
+    polish: bool = False
+    margin_weight: float = 0.1
+    feedback_q: tuple[float, ...] | None = None
+    second_order: bool | None = None
+    curvature_high: float = 1.1
     limit_margin: float = 1e-6
     stop_when_exact: bool = True
 
@@ -184,7 +258,7 @@ class ScpConfig:
             raise ValueError(f"dt must be a finite period > 0 s, got {self.dt!r}")
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ValueError(f"substeps must be an integer >= 1, got {self.substeps!r}")
-        for name in ("trust_radius", "trust_radius_min", "trust_radius_max", "virtual_control_weight"):
+        for name in ("trust_radius", "trust_radius_min", "trust_radius_max"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
@@ -195,6 +269,23 @@ class ScpConfig:
             )
         if not (0.0 <= self.rho0 < self.rho1 < self.rho2 < 1.0):
             raise ValueError(f"need 0 <= rho0 < rho1 < rho2 < 1, got {self.rho0}, {self.rho1}, {self.rho2}")
+        if not (np.isfinite(self.trust_grow) and self.trust_grow > 1.0):
+            raise ValueError(f"trust_grow must be finite and > 1, got {self.trust_grow!r}")
+        if not (0.0 < self.trust_shrink < 1.0):
+            raise ValueError(f"trust_shrink must be in (0, 1), got {self.trust_shrink!r}")
+        if not (np.isfinite(self.curvature_high) and self.curvature_high > 1.0):
+            raise ValueError(f"curvature_high must be finite and > 1, got {self.curvature_high!r}")
+        for name in ("virtual_control_weight", "slack_weight", "margin_weight"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0 (or None), got {v!r}")
+        for name in ("rollout_margin", "rollout_margin_min"):
+            if not (0.0 <= getattr(self, name) < 0.1):
+                raise ValueError(f"{name} must be in [0, 0.1), got {getattr(self, name)!r}")
+        if not (np.isfinite(self.stationarity_tol) and self.stationarity_tol >= 0):
+            raise ValueError(f"stationarity_tol must be finite and >= 0, got {self.stationarity_tol!r}")
+        if self.feedback_q is not None:
+            object.__setattr__(self, "feedback_q", _diag6("feedback_q", self.feedback_q, 6))
         for name in ("cost_tol", "step_tol", "virtual_control_tol", "solver_eps", "feedback_tol"):
             v = getattr(self, name)
             if v is None and name == "solver_eps":
@@ -229,14 +320,25 @@ class ScpConfig:
     def resolved(self) -> ScpConfig:
         """A copy with every ``None`` default replaced by the model's value."""
         t = self.torque
+        fb = t if self.feedback_rollout is None else self.feedback_rollout
+        vc = t if self.virtual_control is None else self.virtual_control
+        vcw = self.virtual_control_weight or (1e3 if fb else 10.0)
         return replace(
             self,
+            virtual_control_weight=vcw,
+            slack_weight=self.slack_weight or (10.0 if fb else None),
+            feedback_q=self.feedback_q
+            if self.feedback_q is not None
+            else ((1.0,) * 6 if fb and t else self.Q),
             trust_region=self.trust_region or ("adaptive" if t else "fixed"),
             speed_limits=t if self.speed_limits is None else self.speed_limits,
             virtual_control=t if self.virtual_control is None else self.virtual_control,
             initial_guess=self.initial_guess or ("inverse_dynamics" if t else "rollout"),
             feedback_rollout=t if self.feedback_rollout is None else self.feedback_rollout,
             final_rollout=t if self.final_rollout is None else self.final_rollout,
+            second_order=bool(fb if self.second_order is None else self.second_order)
+            and self.solver == "piqp",
+            soft_state_bounds=bool((fb and vc) if self.soft_state_bounds is None else self.soft_state_bounds),
             solver_eps=self.solver_eps or (1e-6 if self.solver == "osqp" else 1e-9),
         )
 
@@ -339,18 +441,27 @@ class SCPPlanner:
         xmin = np.concatenate((prm.q_min, -np.asarray(prm.qd_max) if c.speed_limits else np.full(3, -np.inf)))
         xmax = np.concatenate((prm.q_max, np.asarray(prm.qd_max) if c.speed_limits else np.full(3, np.inf)))
         shrink = 1.0 - c.limit_margin
+        # with rollouts the QP's state limits sit a little inside the true ones (``rollout_margin``)
+        x_shrink = 1.0 - max(c.limit_margin, c.rollout_margin if c.soft_state_bounds else 0.0)
         finite = np.isfinite(xmin) & np.isfinite(xmax)
         lo_f, hi_f = np.where(finite, xmin, 0.0), np.where(finite, xmax, 0.0)
         mid, half = 0.5 * (lo_f + hi_f), 0.5 * (hi_f - lo_f)
-        self._xmin = np.where(finite, mid - shrink * half, xmin)
-        self._xmax = np.where(finite, mid + shrink * half, xmax)
+        self._xmin = np.where(finite, mid - x_shrink * half, xmin)
+        self._xmax = np.where(finite, mid + x_shrink * half, xmax)
         self._xlim = (xmin, xmax)  # the true state limits (the merit charges only their violation)
+        self._half, self._finite = half, finite
+        self._b_used = np.zeros(6)
         self._ubound = shrink * self._umax  # the QP's actuator bound
         self._wcur = self.stage_weights(None)  # state weights (N+1, 6) of the current plan call
         self._m_rows: int | None = None  # rows of the extra constraints, known after the first eval
         self._qp: SparseScpQP | None = None
         self._ref: Any = None  # cvxpy reference subproblem, built on first use
         self.last_qp_solution: FloatArray | None = None
+        self.last_trace: list[dict[str, float]] = []
+        self._hess_scale = 1.0  # adaptive scale of the second-order term within one plan call
+        self._slack_weight = float(c.slack_weight or c.virtual_control_weight or 10.0)
+        self._lam_s = self._slack_weight  # raised within a plan call if a limit stays violated
+        self._vc_weight = float(c.virtual_control_weight or 10.0)
 
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> SCPPlanner:
@@ -481,11 +592,12 @@ class SCPPlanner:
         a, b = ab if ab is not None else self._linearize(xs, us)[:2]
         s = np.diag(self._p)
         r = np.diag(self._r)
+        q_fb = np.diag(np.asarray(c.feedback_q if c.feedback_q is not None else c.Q, dtype=float))
         gains = np.zeros((c.N, 3, 6))
         for k in range(c.N - 1, -1, -1):
             bs = b[k].T @ s
             gains[k] = -np.linalg.solve(r + bs @ b[k], bs @ a[k])
-            s = np.diag(self._q) + a[k].T @ s @ (a[k] + b[k] @ gains[k])
+            s = q_fb + a[k].T @ s @ (a[k] + b[k] @ gains[k])
             s = 0.5 * (s + s.T)
         x = np.array(xs[0] if x0 is None else x0, dtype=float)
         out_x, out_u = [x], []
@@ -559,7 +671,7 @@ class SCPPlanner:
         return float(np.sum(self._wcur * (xs - x_goal) ** 2) + np.sum(self._r * us**2))
 
     def _penalized_cost(self, xs: FloatArray, us: FloatArray, x_goal: FloatArray) -> float:
-        lam = self.config.virtual_control_weight
+        lam, lam_s = self._vc_weight, self._lam_s
         if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
             return float("inf")  # a diverged rollout: rejected by the ratio test
         j = self._cost(xs, us, x_goal)
@@ -567,10 +679,13 @@ class SCPPlanner:
             j += lam * float(np.sum(np.abs(self.dynamics_defect(xs, us))))
         if self.config.constraints:
             g = self._eval_constraints(xs, us)[0]
-            j += lam * float(np.sum(np.maximum(g, 0.0)))
-        if self.config.feedback_rollout:  # a rollout may leave the state bounds the QP enforced
+            j += lam_s * float(np.sum(np.maximum(g, 0.0)))
+        if self.config.soft_state_bounds:  # exactly what the subproblem's soft rows charge
+            v_true, v_qp = self._bound_violations(xs)
+            j += lam_s * v_true + self.config.margin_weight * v_qp
+        elif self.config.feedback_rollout:  # a rollout may leave the state bounds the QP enforced
             over = np.maximum(xs[1:] - self._xlim[1], 0.0) + np.maximum(self._xlim[0] - xs[1:], 0.0)
-            j += lam * float(np.sum(over))
+            j += lam_s * float(np.sum(over))
         return j if np.isfinite(j) else float("inf")  # a diverged rollout is rejected by the ratio test
 
     # ----------------------------------------------------------------- subproblem
@@ -582,7 +697,12 @@ class SCPPlanner:
                 a_mask, b_mask = a != 0, b != 0
             else:
                 a_mask, b_mask = np.ones((6, 6), bool), np.ones((6, 3), bool)
-            self._qp = SparseScpQP(
+            g_mask = np.ones((m, 9), bool)
+            if c.soft_state_bounds:  # the state-limit rows (the last 12) touch one state entry each
+                g_mask[m - 12 :] = False
+                g_mask[m - 12 :, :6] = np.vstack((np.eye(6, dtype=bool),) * 2)
+            cls = _BlockHessianQP if c.second_order else _MaskedRowsQP
+            self._qp = cls(
                 c.N,
                 m,
                 bool(c.virtual_control),
@@ -591,9 +711,49 @@ class SCPPlanner:
                 b_mask,
                 c.solver,
                 float(c.solver_eps or 1e-9),
+                g_mask=g_mask,
             )
             self._set_static_cost(self._qp)
         return self._qp
+
+    def _lagrangian_hessian(
+        self, xs: FloatArray, us: FloatArray, a: FloatArray, x_goal: FloatArray
+    ) -> FloatArray:
+        """PSD stage blocks (N, 9, 9) of the Lagrangian curvature sum_i lambda_{k+1,i} d2 f_d,i / dz_k^2.
+
+        z_k = (x_k, u_k). The multipliers lambda are the previous subproblem's duals of its dynamics rows
+        (bounded by the virtual-control weight; an open-loop costate recursion would blow up on the
+        unstable loaded boom, measured 1e7 on earth), none on the first subproblem; the second
+        derivatives of the RK4 map come from forward differences of its exact Jacobians (one batched
+        :func:`linearize` call). Each block is projected onto the PSD cone (negative eigenvalues set to
+        zero), so the subproblem stays convex. ``second_order``: without this term the convex model
+        misses the curvature that the gravity-loaded dynamics add, and the SCvx ratio settles near 0.5
+        at a small radius (measured: J falling ~0.5 % per iteration in the earth suite's tail).
+        """
+        c = self.config
+        n = c.N
+        qp = self._qp
+        y = getattr(qp, "last_y", None)
+        if y is None or y.shape != (6 * (n + 1),) or not np.all(np.isfinite(y)):
+            return np.zeros((n, 9, 9))  # no multipliers yet (first subproblem): first order
+        lam = np.zeros((n + 1, 6))
+        lam[1:] = -y[6:].reshape(n, 6)  # PIQP's y of the rows x_{k+1} - A x_k - B u_k - v = c
+        z = np.concatenate((xs[:-1], us), axis=1)  # (N, 9)
+        eps = 1e-6 * np.maximum(1.0, np.abs(z))  # (N, 9)
+        zp = np.repeat(z[:, None, :], 9, axis=1)  # (N, 9 perturbations, 9)
+        idx = np.arange(9)
+        zp[:, idx, idx] += eps
+        ap, bp, _ = linearize(zp[..., :6].reshape(-1, 6), zp[..., 6:].reshape(-1, 3), c.dt, c.params,
+                              c.dynamics, c.substeps)  # fmt: skip
+        jp = np.concatenate((ap, bp), axis=2).reshape(n, 9, 6, 9)  # [k, j, row, col]
+        _, b0 = self._last_ab
+        j0 = np.concatenate((a, b0), axis=2)  # (N, 6, 9)
+        g0 = np.einsum("kr,krc->kc", lam[1:], j0)  # (N, 9)
+        gp = np.einsum("kr,kjrc->kjc", lam[1:], jp)  # (N, 9, 9)
+        hess = (gp - g0[:, None, :]) / eps[:, :, None]
+        hess = 0.5 * (hess + np.swapaxes(hess, 1, 2))
+        ev, vec = np.linalg.eigh(hess)
+        return np.einsum("kij,kj,klj->kil", vec, np.maximum(ev, 0.0), vec)
 
     def _set_static_cost(self, qp: SparseScpQP) -> None:
         c = self.config
@@ -605,15 +765,159 @@ class SCPPlanner:
         self._hdiag, self._wx = hd, wx
 
     def _bounds(self, xs: FloatArray, us: FloatArray, radius: float) -> tuple[FloatArray, FloatArray]:
-        xc = np.clip(xs, self._xmin, self._xmax)  # trust-region centre inside the limits
-        uc = np.clip(us, -self._ubound, self._ubound)
-        xlo = np.maximum(xc - radius, self._xmin)
-        xhi = np.minimum(xc + radius, self._xmax)
+        if self.config.soft_state_bounds:
+            # the QP's (backed-off) limits, widened to contain the iterate so that the zero step is
+            # feasible (an iterate is a rollout and may sit a hair beyond them); the true limits are
+            # soft rows (see _soft_bound_rows), charged exactly like in the merit
+            upper = self._soft_upper(xs)  # the nearer side is soft rows, the far side a hard bound
+            xlo = np.where(upper, np.maximum(xs - radius, np.minimum(self._xmin, xs)), xs - radius)
+            xhi = np.where(upper, xs + radius, np.minimum(xs + radius, np.maximum(self._xmax, xs)))
+            ub = np.maximum(self._ubound, np.abs(us))
+            uc = us
+        else:
+            ub = np.broadcast_to(self._ubound, us.shape)
+            uc = np.clip(us, -self._ubound, self._ubound)
+            xc = np.clip(xs, self._xmin, self._xmax)  # trust-region centre inside the limits
+            xlo = np.maximum(xc - radius, self._xmin)
+            xhi = np.minimum(xc + radius, self._xmax)
         xlo[0], xhi[0] = -np.inf, np.inf  # x_0 is pinned by an equality row
         ru = radius * self._input_trust_scale(xs)
-        ulo = np.maximum(uc - ru, -self._ubound)
-        uhi = np.minimum(uc + ru, self._ubound)
+        ulo = np.maximum(uc - ru, -ub)
+        uhi = np.minimum(uc + ru, ub)
         return np.concatenate((xlo.ravel(), ulo.ravel())), np.concatenate((xhi.ravel(), uhi.ravel()))
+
+    def _reset_plan_state(self) -> None:
+        """Per-call state of :meth:`plan`: trace, curvature scale, multipliers, back-off, slack weight."""
+        self.last_trace = []
+        self._hess_scale = 1.0
+        if isinstance(self._qp, _BlockHessianQP):
+            self._qp.last_y = None  # the previous plan's multipliers belong to another problem
+        if self.config.soft_state_bounds:
+            self._set_backoff(np.inf)  # the full rollout_margin
+        self._lam_s = self._slack_weight
+
+    def _stationary(
+        self, settled: bool, predicted: float, j_pen: float, step_tr: float, r_used: float
+    ) -> bool:
+        """SCvx stationarity: the convex model, its trust region inactive, predicts almost no decrease;
+        and a small cost change only counts when the model agrees (not merely a small radius)."""
+        c = self.config
+        stationary = (
+            predicted <= c.cost_tol + c.stationarity_tol * abs(j_pen) and step_tr < (1.0 - 1e-3) * r_used
+        )
+        return bool((settled and predicted < c.cost_tol) or stationary)
+
+    def _raise_penalty(self, xs: FloatArray, us: FloatArray) -> bool:
+        """At a stationary point still beyond a true limit the L1 penalty is below that limit's multiplier
+        (not exact, e.g. a goal outside the joint range): raise it x10 (as exact-penalty SQP does)."""
+        c = self.config
+        if (
+            c.soft_state_bounds
+            and self._violation(xs, us) > c.virtual_control_tol * c.N
+            and self._lam_s < 1e5
+        ):
+            self._lam_s *= 10.0
+            return True
+        return False
+
+    def _ratio(self, j_pen: float, lin: float, j_pen_new: float) -> float:
+        """SCvx ratio of actual to predicted decrease of the merit (-inf: reject)."""
+        c = self.config
+        predicted, actual = j_pen - lin, j_pen - j_pen_new
+        tiny = c.cost_tol * max(1.0, abs(j_pen)) * 1e-3
+        if predicted <= tiny:  # the model predicts no decrease: stationary; accept unless it got worse
+            # (without soft state bounds a first iterate beyond the QP's hard bounds makes the model
+            # inconsistent, predicted < 0, and such a step is taken as the old rule did)
+            ratio = 1.0 if actual >= -tiny or not c.soft_state_bounds else -np.inf
+        else:
+            ratio = actual / predicted
+        return ratio if np.isfinite(ratio) else -np.inf
+
+    def _next_radius(self, ratio: float, radius: float, step_tr: float) -> float:
+        """The SCvx radius update (and the second-order term's scale, see ``curvature_high``)."""
+        c = self.config
+        if ratio < c.rho0:  # reject: shrink below the step taken (a radius the step did not reach would
+            # return the same step again); below trust_radius_min means collapse
+            return max(min(radius, step_tr) * c.trust_shrink, c.trust_radius_min * 0.999)
+        if c.second_order and step_tr < (1.0 - 1e-3) * radius:  # the model's own curvature limited the
+            # step: fit the curvature scale to the ratio (over-curved -> ratio > 1)
+            if ratio > c.curvature_high:
+                self._hess_scale *= 0.5
+            elif ratio < c.rho2:
+                self._hess_scale = min(1.0, 2.0 * self._hess_scale)
+        if ratio < c.rho1:
+            return max(radius * c.trust_shrink, c.trust_radius_min)
+        if ratio >= c.rho2:
+            return min(radius * c.trust_grow, c.trust_radius_max)
+        return radius
+
+    def _trust_step(self, xs: FloatArray, us: FloatArray, xn: FloatArray, un: FloatArray) -> float:
+        """Infinity norm of a subproblem step in trust-region units (inputs divided by their scale)."""
+        du = np.abs(un - us) / self._input_trust_scale(xs)
+        return max(float(np.max(np.abs(xn[1:] - xs[1:]))), float(np.max(du)))
+
+    def _backoff(self, gap: float) -> FloatArray:
+        c = self.config
+        lo = max(c.limit_margin, min(c.rollout_margin_min, c.rollout_margin))
+        return np.clip(2.0 * gap, lo * self._half, c.rollout_margin * self._half)
+
+    def _backoff_loose(self, gap: float) -> bool:
+        """Whether the QP's back-off is over twice what the latest rollout's tracking error needs (a
+        plan on backed-off limits costs more than the true optimum: 0.14 % on the paper task at 1e-3)."""
+        return bool(self.config.soft_state_bounds and np.any(self._b_used > 2.0 * self._backoff(gap) + 1e-15))
+
+    def _set_backoff(self, gap: float) -> None:
+        """The QP's state limits backed off by 2 gap (the rollouts' tracking error), within
+        [rollout_margin_min, rollout_margin] of each half-range (``soft_state_bounds`` only)."""
+        b = self._backoff(gap)
+        self._b_used = b
+        lo, hi = self._xlim
+        self._xmin = np.where(self._finite, lo + b, lo)
+        self._xmax = np.where(self._finite, hi - b, hi)
+
+    def _soft_upper(self, xs: FloatArray) -> NDArray[np.bool_]:
+        """(N+1, 6): True where the iterate is nearer the upper state limit (whose row is then soft)."""
+        fin = np.isfinite(self._xmin) & np.isfinite(self._xmax)
+        mid = 0.5 * (np.where(fin, self._xmin, 0.0) + np.where(fin, self._xmax, 0.0))
+        return np.broadcast_to(xs >= mid, xs.shape)
+
+    def _soft_bound_rows(self, xs: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The state limits as L1-penalized rows g = x_i - x_max or x_min - x_i <= 0 (``soft_state_bounds``).
+
+        One row per state component and stage (N+1, 6): the side of the limit the iterate is nearer.
+        With feedback rollouts an iterate can sit a little beyond a speed limit the QP enforced (the
+        LQR feedback does not know the limits); as hard QP bounds the subproblem then had to jump back
+        inside with virtual control, its model cost charged nothing for the violation the merit charges,
+        and the ratio test rejected every step however small (measured: trust-region collapse on
+        earth). Soft rows with the merit's own penalty make the model agree with the merit at the
+        iterate, as SCvx needs. An infinite limit gives an empty row (0 <= 1).
+        """
+        upper = self._soft_upper(xs)
+        sign = np.where(upper, 1.0, -1.0)
+        n1 = xs.shape[0]
+        gs, gxs = [], []
+        idx = np.arange(6)
+        for lo, hi in (self._xlim, (self._xmin, self._xmax)):
+            lim = np.where(upper, hi, lo)
+            fin = np.isfinite(lim)
+            gs.append(np.where(fin, sign * (xs - np.where(fin, lim, 0.0)), -1.0))
+            gx = np.zeros((n1, 6, 6))
+            gx[:, idx, idx] = np.where(fin, sign, 0.0)
+            gxs.append(gx)
+        return np.concatenate(gs, 1), np.concatenate(gxs, 1), np.zeros((n1, 12, 3))
+
+    def _violation(self, xs: FloatArray, us: FloatArray) -> float:
+        """Sum over the trajectory of the violations of the true state limits and extra constraints."""
+        total = self._bound_violations(xs)[0]
+        if self.config.constraints:
+            total += float(np.sum(np.maximum(self._eval_constraints(xs, us)[0], 0.0)))
+        return total
+
+    def _bound_violations(self, xs: FloatArray) -> tuple[float, float]:
+        """Sums over the trajectory of the violations of the true and of the backed-off state limits."""
+        true = np.maximum(xs - self._xlim[1], 0.0) + np.maximum(self._xlim[0] - xs, 0.0)
+        qp = np.maximum(xs - self._xmax, 0.0) + np.maximum(self._xmin - xs, 0.0)
+        return float(np.sum(true)), float(np.sum(qp))
 
     def _input_trust_scale(self, xs: FloatArray) -> FloatArray | float:
         """Per-input trust-region scale (N, 3): M_ii(q_k) / dt for torque models (``input_trust_scaling``).
@@ -642,10 +946,14 @@ class SCPPlanner:
         ``weight``: virtual-control / slack penalty of this solve (None: ``virtual_control_weight``).
         """
         c = self.config
-        lam = c.virtual_control_weight if weight is None else float(weight)
+        lam = self._vc_weight if weight is None else float(weight)
+        lam_s = self._lam_s if weight is None else float(weight)
         a, b, cc = self._linearize(xs, us)
         self._last_ab = (a, b)
         g, gx, gu = self._eval_constraints(xs, us)
+        if c.soft_state_bounds:
+            gb, gbx, gbu = self._soft_bound_rows(xs)
+            g, gx, gu = np.concatenate((g, gb), 1), np.concatenate((gx, gbx), 1), np.concatenate((gu, gbu), 1)
         m = g.shape[1]
         ue = np.vstack((us, us[-1:]))
         rhs = -g + np.einsum("kmi,ki->km", gx, xs) + np.einsum("kmi,ki->km", gu, ue)
@@ -654,8 +962,15 @@ class SCPPlanner:
             from policies.scp_cvxpy import CvxpySubproblem
 
             if self._ref is None or self._ref.m != m:
-                self._ref = CvxpySubproblem(c, m, rebuild=c.solver == "cvxpy_rebuild")
+                sw = np.full(m, self._slack_weight)
+                clean = m
+                if c.soft_state_bounds:
+                    sw[m - 6 :], clean = c.margin_weight, m - 6
+                self._ref = CvxpySubproblem(
+                    c, m, rebuild=c.solver == "cvxpy_rebuild", slack_weights=sw, clean_rows=clean
+                )
             st, xn, un, vn, t = self._ref.solve(a, b, cc, x0, x_goal, gx, gu, rhs, lo, hi, self._wcur)
+            penalty = self._ref.last_penalty
         else:
             qp = self._ensure_qp(m)
             # unknowns are deviations from the goal, dx_k = x_k - x_g: the QP's objective is then J
@@ -668,10 +983,21 @@ class SCPPlanner:
             if qp.nv:
                 h[qp.ivp : qp.is_] = lam
             if qp.ns:
-                h[qp.is_ :] = lam
+                h[qp.is_ :] = lam_s
+                if c.soft_state_bounds and weight is None:  # the backed-off limits' rows (the last 6)
+                    h[qp.is_ :].reshape(c.N + 1, m)[:, m - 6 :] = c.margin_weight
             hd = self._hdiag.copy()
             hd[: qp.nx] = 2 * self._wcur.ravel()
-            qp.set_cost(hd, h)
+            if isinstance(qp, _BlockHessianQP):
+                hess = self._hess_scale * self._lagrangian_hessian(xs, us, a, x_goal)
+                zbar = np.concatenate((xs[:-1] - x_goal, us), axis=1)  # (N, 9), QP coordinates
+                hz = np.einsum("kij,kj->ki", hess, zbar)
+                h[: qp.nx - 6] -= hz[:, :6].ravel()
+                h[qp.iu : qp.iu + qp.nu] -= hz[:, 6:].ravel()
+                qp.set_block_cost(hd, hess, h)
+            else:
+                hess = None
+                qp.set_cost(hd, h)
             qp.set_bounds(lo - shift, hi - shift)
             warm = self.last_qp_solution if c.solver == "osqp" else None
             sol = qp.solve(warm if warm is not None and warm.shape == (qp.n,) else None)
@@ -682,11 +1008,18 @@ class SCPPlanner:
             self.last_qp_solution = z
             xn = z[: qp.nx].reshape(c.N + 1, 6) + x_goal
             un = z[qp.iu : qp.iu + qp.nu].reshape(c.N, 3)
-            vn = float(np.sum(z[qp.ivp : qp.is_])) + float(np.sum(z[qp.is_ :]))
+            v_sum, sl = float(np.sum(z[qp.ivp : qp.is_])), z[qp.is_ :]
+            penalty = lam * v_sum + float(h[qp.is_ :] @ sl)
+            if c.soft_state_bounds and qp.ns:  # inside the true limits is clean: not the margin rows
+                sl = sl.reshape(c.N + 1, m)[:, : m - 6]
+            vn = v_sum + float(np.sum(sl))
         if st != "solved":
             return st, xs, us, float("nan"), float("nan"), t
         xn[0] = x0  # pinned by an equality; remove the solver's round-off
-        lin = self._cost(xn, un, x_goal) + lam * vn
+        lin = self._cost(xn, un, x_goal) + penalty
+        if c.solver not in ("cvxpy", "cvxpy_rebuild") and hess is not None:
+            dz = np.concatenate((xn[:-1] - xs[:-1], un - us), axis=1)
+            lin += 0.5 * float(np.einsum("ki,kij,kj->", dz, hess, dz))  # the model's curvature term
         return st, xn, un, lin, vn, t
 
     def _plan_args(
@@ -796,7 +1129,9 @@ class SCPPlanner:
         adaptive = c.trust_region == "adaptive"
         # (not with OSQP: ADMM's answer is only eps-accurate, so "inside the trust region" proves nothing)
         exact_model = c.stop_when_exact and c.dynamics == "accel" and not c.constraints and c.solver != "osqp"
+        self._reset_plan_state()
         j_pen = self._penalized_cost(xs, us, x_goal) if adaptive else float("nan")
+        gap_acc, polishing = np.inf, False
         j_prev = float("nan")
         costs: list[float] = []
         radii: list[float] = []
@@ -809,43 +1144,53 @@ class SCPPlanner:
             it += 1
             radii.append(radius)
             r_used = radius
+            if polishing:
+                self._set_backoff(gap_acc)  # the merit changes with it: re-evaluate the iterate's
+                j_pen = self._penalized_cost(xs, us, x_goal)
             st, xn, un, lin, vn, t = self.solve_subproblem(x0, x_goal, xs, us, radius)
             qp_times.append(t)
             if st != "solved":
                 status = "infeasible" if st == "infeasible" else "failed"
                 message = f"subproblem {it} {st} (trust radius {radius:g})"
                 break
+            step_tr = self._trust_step(xs, us, xn, un)
             xn, un, gap = self._feasible_candidate(xn, un, x0)
             step = max(float(np.max(np.abs(xn - xs))), float(np.max(np.abs(un - us))))
             j_new = self._cost(xn, un, x_goal)
             if adaptive:
                 j_pen_new = self._penalized_cost(xn, un, x_goal)
                 predicted = j_pen - lin
-                actual = j_pen - j_pen_new
-                if predicted <= c.cost_tol * max(1.0, abs(j_pen)) * 1e-3:
-                    ratio = 1.0  # model predicts no decrease: at a stationary point
-                else:
-                    ratio = actual / predicted
-                if ratio < c.rho0:  # reject, shrink
-                    radius = max(radius / 2.0, c.trust_radius_min * 0.999)
+                ratio = self._ratio(j_pen, lin, j_pen_new)
+                self.last_trace.append(
+                    {"it": it, "radius": r_used, "ratio": ratio, "j": j_new, "j_pen": j_pen_new,
+                     "predicted": predicted, "actual": j_pen - j_pen_new, "v": vn, "step": step, "gap": gap}
+                )  # fmt: skip
+                radius = self._next_radius(ratio, radius, step_tr)
+                if ratio < c.rho0:  # rejected
                     if radius < c.trust_radius_min:
                         status, message = "failed", f"trust region collapsed below {c.trust_radius_min:g}"
                         break
                     continue
-                if ratio < c.rho1:
-                    radius = max(radius / 2.0, c.trust_radius_min)
-                elif ratio >= c.rho2:
-                    radius = min(radius * 2.0, c.trust_radius_max)
                 j_pen = j_pen_new
+                gap_acc = gap
             xs, us, vnorm = xn, un, vn
             costs.append(j_new)
             clean = vnorm <= c.virtual_control_tol * c.N
+            if adaptive:  # the accepted iterate itself must be within the limits (a rollout may leave them)
+                clean = clean and self._violation(xs, us) <= c.virtual_control_tol * c.N
             moved_little = step < c.step_tol
             settled = np.isfinite(j_prev) and abs(j_new - j_prev) < c.cost_tol
+            if adaptive:
+                settled = self._stationary(settled, predicted, j_pen, step_tr, r_used)
+                if (settled or moved_little) and not clean and self._raise_penalty(xs, us):
+                    j_pen = self._penalized_cost(xs, us, x_goal)
             j_prev = j_new
             if clean and (settled or moved_little):
-                status, message = "converged", f"converged in {it} iterations"
-                break
+                if c.polish and adaptive and self._backoff_loose(gap_acc):  # converged on backed-off limits
+                    polishing = True  # with the back-off the tracking error needs (cheaper plan)
+                else:
+                    status, message = "converged", f"converged in {it} iterations"
+                    break
             if clean and exact_model and step < r_used * (1.0 - 1e-6):
                 status, message = "converged", f"converged in {it} iterations (trust region inactive, exact)"
                 break
@@ -898,3 +1243,102 @@ def _env_config(env: Any) -> EnvConfig:
     if not isinstance(cfg, EnvConfig):
         raise ValueError(f"from_env needs an env whose unwrapped.config is an EnvConfig, got {type(cfg)!r}")
     return cfg
+
+
+class _MaskedRowsQP(SparseScpQP):
+    """:class:`policies.qp.SparseScpQP` whose constraint rows store only their structural non-zeros.
+
+    ``g_mask`` (m, 9): which of a row's (x_k (6), u_k (3)) entries can be non-zero, per row of a stage
+    (the soft state-limit rows touch one state each; as dense rows they made PIQP's solve 2.5x slower
+    on the paper task, measured 52 vs 21 ms).
+    """
+
+    def __init__(self, *args: Any, g_mask: NDArray[np.bool_] | None = None, **kwargs: Any) -> None:
+        m = int(args[1]) if len(args) > 1 else int(kwargs["n_con"])
+        self._g_mask = np.ones((m, 9), bool) if g_mask is None else np.asarray(g_mask, bool)
+        if self._g_mask.shape != (m, 9):
+            raise ValueError(f"g_mask must be ({m}, 9), got {self._g_mask.shape}")
+        super().__init__(*args, **kwargs)
+
+    def _build_inequalities(self) -> None:
+        n, m = self.N, self.m
+        rn = m * (n + 1)
+        ks = np.repeat(np.arange(n + 1), m)  # stage of each row
+        r = np.arange(rn)
+        ku = np.minimum(ks, n - 1)  # the last stage reuses u_{N-1}
+        cols_all = np.concatenate(
+            (self.ix + 6 * ks[:, None] + np.arange(6), self.iu + 3 * ku[:, None] + np.arange(3)), axis=1
+        )  # (rows, 9)
+        sel = self._g_mask[np.tile(np.arange(m), n + 1)] if m else np.zeros((0, 9), bool)
+        self._g_sel = sel
+        rows = [np.broadcast_to(r[:, None], (rn, 9))[sel]]
+        cols = [cols_all[sel]]
+        vals = [np.zeros(int(sel.sum()))]
+        if self.ns:
+            rows.append(r)
+            cols.append(self.is_ + r)
+            vals.append(-np.ones(rn))
+        self._g_rows = np.concatenate(rows)
+        self._g_cols = np.concatenate(cols)
+        self._g_vals = np.concatenate(vals)
+        self.G = _Pattern(self._g_rows, self._g_cols, (rn, self.n))
+        self.G.set(self._g_vals)
+
+    def set_constraints(self, gx: FloatArray, gu: FloatArray, rhs: FloatArray) -> None:
+        """Write Gx (N+1, m, 6), Gu (N+1, m, 3) (entries outside ``g_mask`` must be 0) and rhs (N+1, m)."""
+        if self.m == 0:
+            return
+        full = np.concatenate((gx.reshape(-1, 6), gu.reshape(-1, 3)), axis=1)
+        k = int(self._g_sel.sum())
+        self._g_vals[:k] = full[self._g_sel]
+        self.G.set(self._g_vals)
+        self._matrices_dirty = True
+        self.g_hi[:] = rhs.reshape(-1)
+
+
+class _BlockHessianQP(_MaskedRowsQP):
+    """:class:`policies.qp.SparseScpQP` with dense 9x9 Hessian blocks on each stage's (x_k, u_k).
+
+    The pattern (blocks for k < N plus the diagonal of every other unknown) is fixed at construction;
+    :meth:`set_block_cost` writes the diagonal weights plus the (N, 9, 9) curvature blocks.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        n = self.N
+        ks = np.arange(n)
+        self._blk = np.concatenate(
+            (self.ix + 6 * ks[:, None] + np.arange(6), self.iu + 3 * ks[:, None] + np.arange(3)), axis=1
+        )  # (N, 9) unknowns of stage k
+        rows = np.broadcast_to(self._blk[:, :, None], (n, 9, 9)).ravel()
+        cols = np.broadcast_to(self._blk[:, None, :], (n, 9, 9)).ravel()
+        covered = np.zeros(self.n, bool)
+        covered[self._blk.ravel()] = True
+        self._rest = np.flatnonzero(~covered)
+        self._hpat = _Pattern(np.concatenate((rows, self._rest)), np.concatenate((cols, self._rest)),
+                              (self.n, self.n))  # fmt: skip
+        self.H = self._hpat.matrix
+        self._hvals = np.zeros(rows.size + self._rest.size)
+        self.last_y: FloatArray | None = None  # equality duals of the last solved subproblem
+
+    def _solve_piqp(self) -> tuple[str, FloatArray, str, int]:
+        out = super()._solve_piqp()
+        y = np.array(self._solver.result.y, dtype=float)
+        self.last_y = y if out[0] == "solved" else None
+        return out
+
+    def set_cost(self, diag_h: FloatArray, h: FloatArray) -> None:
+        """Diagonal Hessian (n,) only (curvature blocks zero) and linear term (n,)."""
+        self.set_block_cost(diag_h, np.zeros((self.N, 9, 9)), h)
+
+    def set_block_cost(self, diag_h: FloatArray, blocks: FloatArray, h: FloatArray) -> None:
+        """Hessian = diag(diag_h) + the stage blocks (N, 9, 9); linear term h (n,)."""
+        blk = np.array(blocks, dtype=float)
+        idx = np.arange(9)
+        blk[:, idx, idx] += diag_h[self._blk]
+        nb = blk.size
+        self._hvals[:nb] = blk.ravel()
+        self._hvals[nb:] = diag_h[self._rest]
+        self._hpat.set(self._hvals)
+        self._cost_dirty = True
+        self.h[:] = h

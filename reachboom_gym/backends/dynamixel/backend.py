@@ -27,6 +27,7 @@ Safety, by structure:
 from __future__ import annotations
 
 import csv
+import os
 import time
 from pathlib import Path
 from typing import IO, Any
@@ -49,12 +50,15 @@ from reachboom_gym.backends.dynamixel.units import (
 )
 
 STATE_REGISTERS = ("Present_Load", "Present_Velocity", "Present_Position")
+#: the health check (torque, LED/homed, hardware error, watchdog: 2 sync reads) runs after a step at
+#: most this often; hardware errors are also seen on every state read's Alert bit
+HEALTH_PERIOD_S = 0.1
 HEALTH_REGISTERS = ("Torque_Enable", "LED", "Hardware_Error_Status")
 #: ticks/s per velocity unit
 _TICKS_S_PER_UNIT = RAD_S_PER_VELOCITY_UNIT / RAD_PER_TICK
 
 LOG_COLUMNS = (
-    ["t", "step", "cycle"]
+    ["t", "t_cycle", "step", "cycle"]
     + [f"u_{k}" for k in range(3)]
     + [f"v_cmd_{k}" for k in range(3)]
     + [f"goal_units_{k}" for k in range(3)]
@@ -134,10 +138,12 @@ class DynamixelBackend(Backend):
         self._step_count = 0
         self._deadline = 0.0
         self._t0 = time.perf_counter()
+        self._t_cycle = self._t0
         self._closed = False
         self.last_error: str | None = None
         self.watchdog_recoveries = 0
         self._last_io = time.perf_counter()
+        self._last_health = -np.inf
         self.hardware_errors: dict[str, list[str]] = {}
         self._hw_status: dict[str, list[str]] = {j.name: [] for j in cfg.joints}
         self.samples = 0
@@ -145,7 +151,9 @@ class DynamixelBackend(Backend):
         self._log: Any = None
         self.log_path = Path(log_path) if log_path is not None else None
         self.bus = MotorBus(cfg.port, cfg.baudrate, cfg.ids, cfg.latency_timer_ms)
+        self._saved_sched: tuple[int, int] | None = None
         try:
+            self._enter_realtime()
             if self.log_path is not None:
                 self.log_path.parent.mkdir(parents=True, exist_ok=True)
                 self._log_file = open(self.log_path, "w", newline="")  # noqa: SIM115 - closed in close()
@@ -237,9 +245,10 @@ class DynamixelBackend(Backend):
         if not alerted:
             return
         names = {}
+        retrying = _RetryingBus(self.bus, self.config.max_retries)
         for i in alerted:
             try:
-                names[i] = decode_hardware_error(self.bus.read("Hardware_Error_Status", i))
+                names[i] = decode_hardware_error(retrying.read("Hardware_Error_Status", i))
             except BusError:
                 names[i] = ["unreadable"]
         joints = {self.config.joints[self._ids.index(i)].name: n for i, n in names.items()}
@@ -287,7 +296,7 @@ class DynamixelBackend(Backend):
         return None
 
     def _check_health(self) -> list[str]:
-        """Once per step: torque still on, no latched error, boom still homed, watchdog not tripped.
+        """After a step (at most every HEALTH_PERIOD_S): torque on, no latched error, boom homed, watchdog.
 
         A tripped Bus Watchdog (the host was silent too long; the motors stopped themselves) is
         cleared and re-armed, and the velocity integrator restarts from rest: returns ``["watchdog"]``.
@@ -372,14 +381,21 @@ class DynamixelBackend(Backend):
         return n.astype(np.int64), v
 
     def _cycle(self, v: np.ndarray, u: np.ndarray, cycle: int, event: str = "") -> dict[str, float]:
-        """One loop cycle at the next deadline: sync write, sync read, log."""
+        """One loop cycle in its slot of the fixed schedule: sync write, sync read, log.
+
+        Slot k starts at t0 + k * period (deadlines advance by exactly one period: no drift). A cycle
+        that starts late by up to ``config.max_lag_s`` keeps the schedule, so the next cycles start at
+        once until it is caught up and the loop keeps its rate through a short stall; a longer lag
+        restarts the schedule from now.
+        """
         now = _wait_until(self._deadline)
         lateness = now - self._deadline
         overrun = lateness > self.period
-        if overrun:  # the caller (or the bus) was away longer than a cycle: re-anchor the schedule
+        restart = lateness > max(self.config.max_lag_s, self.period)
+        if restart:  # the caller (or the bus) was away too long: restart the schedule from now
             self._deadline = now
-            lateness = 0.0
         self._deadline += self.period
+        self._t_cycle = now
         units, v = self._to_units(v)
         retries = 0
         while True:
@@ -403,6 +419,7 @@ class DynamixelBackend(Backend):
             "retries": retries,
             "start": now,
             "overrun": overrun,
+            "restart": restart,
         }
 
     def _log_row(
@@ -424,6 +441,7 @@ class DynamixelBackend(Backend):
         self._log.writerow(
             [
                 f"{t:.6f}",
+                f"{self._t_cycle - self._t0:.6f}",
                 self._step_count,
                 cycle,
                 *(f"{a:.6g}" for a in u),
@@ -497,8 +515,9 @@ class DynamixelBackend(Backend):
 
         Returns:
             The measured state (6,) after the last cycle and ``info`` with ``timing`` (period jitter,
-            read/write latency, lateness, s; ``overruns``: cycles that started more than a period late,
-            after which the schedule restarts), ``loads`` (3,) (fraction of stall torque),
+            read/write latency, lateness, s; ``overruns``: cycles that started more than a period late;
+            ``restarts``: cycles later than ``config.max_lag_s``, after which the schedule restarted),
+            ``loads`` (3,) (fraction of stall torque),
             ``commanded_velocity`` (3,), ``retries``, ``events`` (e.g. ``watchdog``: a tripped Bus
             Watchdog was cleared and the motion restarted from rest), ``samples``.
 
@@ -532,7 +551,10 @@ class DynamixelBackend(Backend):
         self._v_cmd = v0 + u * self.dt
         if self.config.integrate_from != "reference":
             self._v_cmd = np.clip(self._v_cmd, -self._vlim, self._vlim)
-        events += [e for e in self._check_health() if e not in events]
+        now = time.perf_counter()
+        if now - self._last_health >= HEALTH_PERIOD_S - 0.5 * self.period:
+            self._last_health = now
+            events += [e for e in self._check_health() if e not in events]
         self._flush()
         starts = np.array([s["start"] for s in stats])
         periods = np.diff(starts) if starts.size > 1 else np.zeros(0)
@@ -546,6 +568,7 @@ class DynamixelBackend(Backend):
                 "write_latency_max_s": max(s["write_s"] for s in stats),
                 "cycles": self.cycles,
                 "overruns": int(sum(s["overrun"] for s in stats)),
+                "restarts": int(sum(s["restart"] for s in stats)),
             },
             "loads": self._loads.copy(),
             "commanded_velocity": np.clip(self._v_cmd, -self._vlim, self._vlim),
@@ -569,7 +592,8 @@ class DynamixelBackend(Backend):
     def _log_event(self, text: str) -> None:
         if self._log is not None:
             t = time.perf_counter() - self._t0
-            self._log.writerow([f"{t:.6f}", self._step_count, -1] + [""] * (len(LOG_COLUMNS) - 4) + [text])
+            blank = [""] * (len(LOG_COLUMNS) - 5)
+            self._log.writerow([f"{t:.6f}", "", self._step_count, -1, *blank, text])
 
     def _safe_stop(self, reason: str) -> None:
         """Best-effort: stop, torque off, close port, flush and close the log. Never raises."""
@@ -581,6 +605,29 @@ class DynamixelBackend(Backend):
         except Exception:  # noqa: BLE001
             pass
         self._shutdown()
+
+    def _enter_realtime(self) -> None:
+        """Run this process at ``config.realtime_priority`` (SCHED_FIFO) while the backend is open."""
+        prio = self.config.realtime_priority
+        if prio == 0:
+            return
+        saved = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+        except PermissionError:
+            raise HardwareError(
+                f"realtime_priority {prio} needs root or CAP_SYS_NICE; set it to 0 to run without"
+            ) from None
+        self._saved_sched = saved
+
+    def _leave_realtime(self) -> None:
+        if self._saved_sched is not None:
+            policy, prio = self._saved_sched
+            try:
+                os.sched_setscheduler(0, policy, os.sched_param(prio))
+            except OSError:
+                pass
+            self._saved_sched = None
 
     def _shutdown(self) -> None:
         if self.bus.is_open:
@@ -606,6 +653,7 @@ class DynamixelBackend(Backend):
                 pass
             self._log_file = None
             self._log = None
+        self._leave_realtime()
         self._closed = True
 
     def close(self) -> None:
@@ -651,17 +699,19 @@ class _RetryingBus:
         self._call(self.bus.write, name, dxl_id, value)
 
 
+#: the deadline wait sleeps until this close to the deadline, then spins (sleep overshoots ~0.1 ms)
+SPIN_MARGIN_S = 5e-4
+
+
 def _wait_until(t: float) -> float:
-    """Sleep, then spin, until ``time.perf_counter() >= t``; return the time reached."""
+    """Sleep, then spin the last ``SPIN_MARGIN_S``, until ``time.perf_counter() >= t``; return the time."""
     while True:
         now = time.perf_counter()
         left = t - now
         if left <= 0:
             return now
-        if left > 0.002:
-            time.sleep(left - 0.0015)
-        elif left > 0.0002:
-            time.sleep(0)
+        if left > SPIN_MARGIN_S:
+            time.sleep(left - SPIN_MARGIN_S)
 
 
 __all__ = ["LOG_COLUMNS", "DynamixelBackend", "HardwareError"]
