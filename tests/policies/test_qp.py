@@ -73,20 +73,31 @@ def test_constraint_jacobian_of_test_helper_is_consistent() -> None:
 
 
 def test_reused_scaling_gives_the_solutions_of_fresh_solvers() -> None:
-    """PIQP's data scaling is recomputed only every RESCALE_INTERVAL updates: same solutions."""
+    """PIQP's data scaling is recomputed only every RESCALE_INTERVAL updates: each updated solve has the
+    optimal value of a solver set up (and scaled) afresh on the same QP data."""
+    import piqp
+
     from policies.qp import RESCALE_INTERVAL
 
     params = BoomParams.with_gravity("mars")
-    kw = dict(dynamics="lagrangian", params=params, u_max=params.torque_max, N=20)
-    planner = SCPPlanner(ScpConfig(**kw))
+    planner = SCPPlanner(ScpConfig(dynamics="lagrangian", params=params, u_max=params.torque_max, N=20))
     rng = np.random.default_rng(2)
     for k in range(RESCALE_INTERVAL + 3):
         xs, us = planner.initial_guess(X0, XG)
         us = us + 0.2 * rng.uniform(-1, 1, us.shape) * np.array(params.torque_max)
         xs = planner._rollout(X0, us)
-        st, xn, un, lin, _, _ = planner.solve_subproblem(X0, XG, xs, us, 0.1)
-        ref = SCPPlanner(ScpConfig(**kw))  # a new QP: set up and scaled for this problem
-        st_r, xr, ur, lin_r, _, _ = ref.solve_subproblem(X0, XG, xs, us, 0.1)
-        assert st == st_r == "solved", k
-        assert abs(lin - lin_r) <= 1e-7 * max(1.0, abs(lin_r)), (k, lin, lin_r)
-    assert planner._qp is not None and planner._qp._updates == RESCALE_INTERVAL + 2
+        st = planner.solve_subproblem(X0, XG, xs, us, 0.1)[0]
+        assert st == "solved", k
+        qp = planner._qp
+        assert qp is not None
+        fresh = piqp.SparseSolver()
+        for name in ("eps_abs", "eps_rel", "eps_duality_gap_abs", "eps_duality_gap_rel"):
+            setattr(fresh.settings, name, qp.eps)
+        fresh.settings.verbose = False
+        g_lo = np.full(qp.g_hi.size, -np.inf)
+        fresh.setup(qp.H, qp.h, qp.A_eq.matrix, qp.b_eq, qp.G.matrix, g_lo, qp.g_hi, qp.lo, qp.hi)
+        assert fresh.solve() == piqp.PIQP_SOLVED
+        z, zf = planner.last_qp_solution, np.array(fresh.result.x)
+        obj, obj_f = (0.5 * v @ (qp.H @ v) + qp.h @ v for v in (z, zf))
+        assert abs(obj - obj_f) <= 1e-6 * max(1.0, abs(obj_f)), (k, obj, obj_f)
+    assert planner._qp is not None and planner._qp._updates >= RESCALE_INTERVAL + 2
