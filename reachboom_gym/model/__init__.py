@@ -5,6 +5,7 @@ Imports no gymnasium, cvxpy or torch. Every function is batched over leading axe
 
 from reachboom_gym.model.discretize import (
     accel_matrices,
+    closed_loop_rollout,
     discrete_step,
     linearize,
     rollout,
@@ -47,6 +48,7 @@ __all__ = [
     "angular_jacobian",
     "boom_direction",
     "check_model",
+    "closed_loop_rollout",
     "coriolis",
     "discrete_step",
     "dynamics",

@@ -13,6 +13,8 @@ take the closed form q+ = q + dt qd + dt^2/2 u, qd+ = qd + dt u.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -190,3 +192,86 @@ def _linearize_torque(
     sx, su = np.ascontiguousarray(s[..., :6]), np.ascontiguousarray(s[..., 6:])
     c = x - (sx @ xs[..., None])[..., 0] - (su @ us[..., None])[..., 0]
     return sx, su, c
+
+
+def closed_loop_rollout(
+    x0: ArrayLike,
+    xs_ref: ArrayLike,
+    us_ref: ArrayLike,
+    gains: ArrayLike,
+    u_max: ArrayLike,
+    dt: float,
+    params: BoomParams,
+    model: str = "lagrangian",
+    substeps: int = 1,
+    divergence_box: tuple[ArrayLike, ArrayLike] | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """Nonlinear rollout of one state under time-varying linear feedback about a reference plan.
+
+    u_k = clip(us_ref[k] + gains[k] (x_k - xs_ref[k]), -u_max, u_max), x_{k+1} = f_d(x_k, u_k). For the
+    torque models the loop runs in Python floats (:mod:`reachboom_gym.model.scalar`); it equals the
+    same loop written with :func:`discrete_step` to round-off.
+
+    Args:
+        x0: start state (6,) [rad, rad, m, rad/s, rad/s, m/s].
+        xs_ref: reference states (N+1, 6) (only the first N are used).
+        us_ref: reference inputs (N, 3).
+        gains: feedback gains (N, 3, 6) (input units per state unit).
+        u_max: input limits (3,) (> 0).
+        dt, params, model, substeps: as in :func:`discrete_step`.
+        divergence_box: optional (q_lo (3,), q_hi (3,)): once q leaves it (or x is not finite), the
+            rollout stops integrating and the remaining states and inputs are NaN.
+
+    Returns:
+        States (N+1, 6) and the applied inputs (N, 3); re-simulating those inputs with :func:`rollout`
+        reproduces the states.
+    """
+    _check_dt(dt, substeps)
+    xr = np.asarray(xs_ref, dtype=float)
+    ur = np.asarray(us_ref, dtype=float)
+    kg = np.asarray(gains, dtype=float)
+    um = np.asarray(u_max, dtype=float).reshape(-1)
+    n = ur.shape[0]
+    if ur.shape != (n, 3) or xr.shape[0] < n or xr.shape[1:] != (6,) or kg.shape != (n, 3, 6):
+        raise ValueError(
+            f"closed_loop_rollout needs xs_ref (N+1, 6), us_ref (N, 3), gains (N, 3, 6); got "
+            f"{xr.shape}, {ur.shape}, {kg.shape}"
+        )
+    if um.shape != (3,) or not np.all(um > 0):
+        raise ValueError(f"u_max must be 3 limits > 0, got {u_max!r}")
+    x = np.array(x0, dtype=float)
+    if x.shape != (6,):
+        raise ValueError(f"x0 must have shape (6,), got {x.shape}")
+    if divergence_box is None:
+        lo3, hi3 = [-np.inf] * 3, [np.inf] * 3
+    else:
+        lo3, hi3 = (np.asarray(v, dtype=float).reshape(3).tolist() for v in divergence_box)
+    torque = check_model(model) in TORQUE_MODELS
+    k = torque_constants(params, model) if torque else None
+    h = dt / substeps
+    xl = x.tolist()
+    xrl, url, kgl, uml = xr.tolist(), ur.tolist(), kg.tolist(), um.tolist()
+    out_x = np.empty((n + 1, 6))
+    out_u = np.empty((n, 3))
+    out_x[0] = x
+    nan6 = [math.nan] * 6
+    for i in range(n):
+        ref, gi = xrl[i], kgl[i]
+        dx = [a - b for a, b in zip(xl, ref, strict=True)]
+        u = []
+        for j in range(3):
+            row = gi[j]
+            v = url[i][j] + sum(row[m] * dx[m] for m in range(6))
+            u.append(v if v != v else min(max(v, -uml[j]), uml[j]))  # NaN stays NaN (as np.clip)
+        q = xl[:3]
+        if not all(map(math.isfinite, xl)) or any(q[m] < lo3[m] or q[m] > hi3[m] for m in range(3)):
+            xl = nan6
+        else:
+            nxt = rk4_scalar(xl, u, h, int(substeps), k) if k is not None else None
+            if nxt is None:
+                with np.errstate(over="ignore", invalid="ignore"):
+                    nxt = discrete_step(np.array(xl), np.array(u), dt, params, model, substeps).tolist()
+            xl = nxt
+        out_x[i + 1] = xl
+        out_u[i] = u
+    return out_x, out_u

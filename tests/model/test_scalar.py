@@ -130,3 +130,63 @@ def test_fast_path_hands_over_nan_and_singular_cases_to_the_batched_path() -> No
 def test_torque_constants_reject_the_accel_model() -> None:
     with pytest.raises(ValueError, match="'accel'.*torque model"):
         torque_constants(BoomParams(), "accel")
+
+
+def _reference_closed_loop(x0, xs, us, gains, umax, params, model, substeps, box):  # type: ignore[no-untyped-def]
+    x = np.array(x0, dtype=float)
+    out_x, out_u = [x], []
+    for k in range(us.shape[0]):
+        u = np.clip(us[k] + gains[k] @ (x - xs[k]), -umax, umax)
+        if np.any(x[:3] < box[0]) or np.any(x[:3] > box[1]) or not np.all(np.isfinite(x)):
+            x = np.full(6, np.nan)
+        else:
+            with np.errstate(over="ignore", invalid="ignore"):
+                x = discrete_step(x[None], u[None], 0.1, params, model, substeps)[0]  # the batched path
+        out_x.append(x)
+        out_u.append(u)
+    return np.stack(out_x), np.stack(out_u)
+
+
+@pytest.mark.parametrize("model", ["accel", *TORQUE])
+@pytest.mark.parametrize("gravity", ["earth", "mars"])
+def test_closed_loop_rollout_equals_the_numpy_loop(model: str, gravity: str) -> None:
+    from reachboom_gym.model import closed_loop_rollout
+
+    p = BoomParams.with_gravity(gravity)
+    rng = np.random.default_rng(4)
+    n = 40
+    x0 = np.array([0.3, -0.5, 1.2, 0.1, -0.2, 0.05])
+    us = rng.uniform(-0.3, 0.3, size=(n, 3))
+    xs = rollout(x0, us, 0.1, p, model, 2) + rng.normal(scale=0.01, size=(n + 1, 6))
+    gains = rng.normal(scale=0.5, size=(n, 3, 6))
+    umax = np.array(p.torque_max)
+    box = (np.asarray(p.q_min) - 10.0, np.asarray(p.q_max) + 10.0)
+    got = closed_loop_rollout(x0, xs, us, gains, umax, 0.1, p, model, 2, box)
+    want = _reference_closed_loop(x0, xs, us, gains, umax, p, model, 2, box)
+    for a, b in zip(got, want, strict=True):
+        assert a.shape == b.shape
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    # re-simulating the applied inputs reproduces the states
+    np.testing.assert_allclose(rollout(x0, got[1], 0.1, p, model, 2), got[0], rtol=1e-12, atol=1e-12)
+    # a tight box: the rollout stops (NaN from there on), like the loop
+    tight = (np.asarray(x0[:3]) - 0.05, np.asarray(x0[:3]) + 0.05)
+    wild = 50.0 * gains
+    got = closed_loop_rollout(x0, xs, us, wild, umax, 0.1, p, model, 2, tight)
+    want = _reference_closed_loop(x0, xs, us, wild, umax, p, model, 2, tight)
+    assert np.isnan(got[0][-1]).all()
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
+def test_closed_loop_rollout_rejects_bad_shapes() -> None:
+    from reachboom_gym.model import closed_loop_rollout
+
+    p = BoomParams()
+    with pytest.raises(ValueError, match="gains"):
+        closed_loop_rollout(
+            np.zeros(6), np.zeros((4, 6)), np.zeros((3, 3)), np.zeros((2, 3, 6)), [1, 1, 1], 0.1, p
+        )
+    with pytest.raises(ValueError, match="u_max"):
+        closed_loop_rollout(
+            np.zeros(6), np.zeros((4, 6)), np.zeros((3, 3)), np.zeros((3, 3, 6)), [1, 0, 1], 0.1, p
+        )
