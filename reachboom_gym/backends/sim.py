@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -50,8 +48,6 @@ class SimBackend(Backend):
         self._xl: list[float] = [0.0] * 6
         self._h = 0.5 * self.dt * self.dt
         self._batch: FloatArray | None = None
-        # One torque-model plant: RK4 in Python floats (same equations as the model, to round-off).
-        self._scalar_f = _ScalarTorqueDynamics(self.params, self.model) if self.model != "accel" else None
         self._single = False
 
     @property
@@ -96,11 +92,15 @@ class SimBackend(Backend):
             return np.array(xl), {}
         if self._batch is not None:
             return self._step_batch(np.asarray(u, dtype=float)), {}
-        if self._single and self._scalar_f is not None:
-            self._state = self._rk4_scalar(
-                self._scalar_f, self._state.tolist(), np.asarray(u, dtype=float).tolist()
-            )
-            return self._state.copy(), {}
+        if self._single:  # one torque plant: discrete_step takes the Python-float path (model.scalar)
+            u = np.asarray(u, dtype=float)
+            if u.shape != (3,):
+                raise ValueError(f"u must have shape (3,), got {u.shape}")
+            x = discrete_step(self._state, u, self.dt, self.params, self.model, self.substeps)
+            if not np.all(np.isfinite(x)):
+                raise ValueError(f"the simulated state became non-finite: {x.tolist()}")
+            self._state = x
+            return x.copy(), {}
         self._state = discrete_step(self._state, u, self.dt, self.params, self.model, self.substeps)
         return self._state.copy(), {}
 
@@ -119,85 +119,3 @@ class SimBackend(Backend):
         out[3:] += x[3:]
         self._batch = out
         return out.T
-
-    def _rk4_scalar(self, f: Callable[..., tuple[float, ...]], x: list[float], u: list[float]) -> FloatArray:
-        """``substeps`` RK4 steps of one torque-model plant in Python floats; returns the state (6,)."""
-        if len(u) != 3:
-            raise ValueError(f"u must have shape (3,), got {len(u)} entries")
-        u0, u1, u2 = u
-        h = self.dt / self.substeps
-        hh, h6 = 0.5 * h, h / 6.0
-        for _ in range(self.substeps):
-            k1 = f(*x, u0, u1, u2)
-            k2 = f(*[a + hh * b for a, b in zip(x, k1, strict=True)], u0, u1, u2)
-            k3 = f(*[a + hh * b for a, b in zip(x, k2, strict=True)], u0, u1, u2)
-            k4 = f(*[a + h * b for a, b in zip(x, k3, strict=True)], u0, u1, u2)
-            x = [
-                a + h6 * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4, strict=True)
-            ]
-        out = np.array(x)
-        if not np.all(np.isfinite(out)):
-            raise ValueError(f"the simulated state became non-finite: {out.tolist()}")
-        return out
-
-
-class _ScalarTorqueDynamics:
-    """x_dot = f(x, u) of one plant of a torque model, in Python floats (picklable).
-
-    The equations of :mod:`reachboom_gym.model.dynamics` (diagonal M, G = dV/dq, the lagrangian model's
-    Christoffel Coriolis terms), written out for a single state; ``tests/envs/test_backend_contract.py``
-    checks them against the model.
-    """
-
-    def __init__(self, params: BoomParams, model: str) -> None:
-        lam, mee = params.boom_density, params.ee_mass
-        self.lam, self.mee = lam, mee
-        self.alpha, self.beta = (mee, lam / 3.0) if model == "lagrangian" else (2.0 * mee, 4.0 * lam / 3.0)
-        self.a = tuple(params.armature)
-        self.g = tuple(float(v) for v in params.gravity_vector)
-        self.coriolis = model == "lagrangian"
-
-    def __call__(
-        self,
-        t1: float,
-        t2: float,
-        d3: float,
-        w1: float,
-        w2: float,
-        w3: float,
-        u0: float,
-        u1: float,
-        u2: float,
-    ) -> tuple[float, ...]:
-        lam, mee, alpha, beta = self.lam, self.mee, self.alpha, self.beta
-        gx, gy, gz = self.g
-        c1, s1, c2, s2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
-        # Boom direction u and its partials (kinematics.direction_derivatives), dotted with g.
-        gu = gx * 0.5 * (s2 * (c1 + 1.0) - c2 * (c1 - 1.0)) - gy * s1 * (c2 - s2) * _R2
-        gu += gz * 0.5 * (c2 * (c1 + 1.0) - s2 * (c1 - 1.0))
-        g1 = -gx * 0.5 * s1 * (s2 - c2) - gy * c1 * (c2 - s2) * _R2 - gz * 0.5 * s1 * (c2 - s2)
-        g2 = gx * 0.5 * (c2 * (c1 + 1.0) + s2 * (c1 - 1.0)) + gy * s1 * (c2 + s2) * _R2
-        g2 += gz * 0.5 * (-s2 * (c1 + 1.0) - c2 * (c1 - 1.0))
-        k = mee * d3 + 0.5 * lam * d3 * d3
-        dk = mee + lam * d3
-        ir = (alpha + beta * d3) * d3 * d3
-        s2t, c2t = math.sin(2.0 * t2), math.cos(2.0 * t2)
-        hh = 0.5 * (1.0 - s2t)
-        m0, m1, m2 = ir * hh + self.a[0], ir + self.a[1], mee + lam * d3 + self.a[2]
-        if not (m0 > 0.0 and m1 > 0.0 and m2 > 0.0):
-            raise ValueError(
-                "the mass matrix is singular at this state (zero armature at theta2 = pi/4); use a nonzero "
-                "BoomParams.armature"
-            )
-        r0, r1, r2 = u0 + g1 * k, u1 + g2 * k, u2 + gu * dk  # u - G with G = -(du . g) k, -(u . g) dk
-        if self.coriolis:
-            dir_ = (2.0 * alpha + 3.0 * beta * d3) * d3
-            m11_2 = -ir * c2t
-            m11_3 = dir_ * hh
-            r0 -= (m11_2 * w2 + m11_3 * w3) * w1
-            r1 -= dir_ * w3 * w2 - 0.5 * m11_2 * w1 * w1
-            r2 -= 0.5 * lam * w3 * w3 - 0.5 * (m11_3 * w1 * w1 + dir_ * w2 * w2)
-        return (w1, w2, w3, r0 / m0, r1 / m1, r2 / m2)
-
-
-_R2 = 1.0 / math.sqrt(2.0)
