@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from reachboom_gym.model.kinematics import DIRECTION_BASIS, direction_derivatives, trig_basis
 from reachboom_gym.model.params import BoomParams
-from reachboom_gym.model.scalar import torque_constants
+from reachboom_gym.model.scalar import qdd_terms, torque_constants
 
 _R2 = 1.0 / np.sqrt(2.0)
 
@@ -186,43 +186,17 @@ def _torque_qdd(x: FloatArray, u: FloatArray, params: BoomParams, model: str) ->
     """qdd = M^-1 (u - G - C), (..., 3), for a torque model.
 
     The equations of :func:`mass_diagonal`, :func:`gravity_torque` and :func:`coriolis` written out on
-    scalar arrays (no stacking); the single-state path :func:`reachboom_gym.model.scalar.qdd_scalar`
-    is the same arithmetic in Python floats.
+    scalar arrays (no stacking): :func:`reachboom_gym.model.scalar.qdd_terms`, the expression the
+    single-state path :func:`reachboom_gym.model.scalar.qdd_scalar` evaluates in Python floats.
     """
     k = torque_constants(params, model)
-    alpha, beta, lam, mee = k.alpha, k.beta, k.lam, k.mee
-    gx, gy, gz = k.gx, k.gy, k.gz
-    t1, t2, d3 = x[..., 0], x[..., 1], x[..., 2]
-    ir = (alpha + beta * d3) * d3 * d3
-    s2t = np.sin(2.0 * t2)
-    h = 0.5 * (1.0 - s2t)
-    m1 = ir * h + k.a0
-    m2 = ir + k.a1
-    m3 = mee + lam * d3 + k.a2
+    m1, m2, m3, r1, r2, r3 = qdd_terms(
+        x[..., 0], x[..., 1], x[..., 2], x[..., 3], x[..., 4], x[..., 5],
+        u[..., 0], u[..., 1], u[..., 2], k, np.sin, np.cos,
+    )  # fmt: skip
     if np.any(m1 <= 0.0) or np.any(m2 <= 0.0) or np.any(m3 <= 0.0):  # NaN states propagate as NaN
         _checked_mass(np.zeros(1))
-    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
-    cp, cm = c1 + 1.0, c1 - 1.0
-    ux = 0.5 * (s2 * cp - c2 * cm)
-    uy = -s1 * (c2 - s2) * _R2
-    uz = 0.5 * (c2 * cp - s2 * cm)
-    gu = gx * ux + gy * uy + gz * uz
-    g1 = _R2 * (gx * (-uy) + gy * (ux - uz) + gz * uy)  # g . du/dtheta1, du/dtheta1 = z1 x u
-    g2 = gx * (0.5 * (c2 * cp + s2 * cm)) + gy * (s1 * (c2 + s2) * _R2) + gz * (0.5 * (-s2 * cp - c2 * cm))
-    kk = mee * d3 + 0.5 * lam * d3 * d3
-    dk = mee + lam * d3
     out = np.empty(np.broadcast_shapes(x.shape[:-1], u.shape[:-1]) + (3,))
-    r1 = u[..., 0] + g1 * kk
-    r2 = u[..., 1] + g2 * kk
-    r3 = u[..., 2] + gu * dk
-    if k.coriolis:
-        w1, w2, w3 = x[..., 3], x[..., 4], x[..., 5]
-        dir_ = (2.0 * alpha + 3.0 * beta * d3) * d3
-        m11_2 = -ir * np.cos(2.0 * t2)
-        m11_3 = dir_ * h
-        r1 = r1 - (m11_2 * w2 + m11_3 * w3) * w1
-        r2 = r2 - (dir_ * w3 * w2 - 0.5 * m11_2 * w1 * w1)
-        r3 = r3 - (0.5 * lam * w3 * w3 - 0.5 * (m11_3 * w1 * w1 + dir_ * w2 * w2))
     out[..., 0] = r1 / m1
     out[..., 1] = r2 / m2
     out[..., 2] = r3 / m3

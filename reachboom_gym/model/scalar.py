@@ -16,8 +16,9 @@ behaviour there (NaN propagation, the ``ValueError`` of a mass matrix that is <=
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from functools import lru_cache
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from reachboom_gym.model.params import BoomParams
 
@@ -64,6 +65,67 @@ def torque_constants(params: BoomParams, model: str) -> TorqueConstants:
     return TorqueConstants(alpha, beta, lam, mee, a0, a1, a2, gx, gy, gz, model == "lagrangian")
 
 
+def qdd_terms(
+    t1: Any,
+    t2: Any,
+    d3: Any,
+    w1: Any,
+    w2: Any,
+    w3: Any,
+    u0: Any,
+    u1: Any,
+    u2: Any,
+    k: TorqueConstants,
+    sin: Callable[[Any], Any] = math.sin,
+    cos: Callable[[Any], Any] = math.cos,
+) -> tuple[Any, Any, Any, Any, Any, Any]:
+    """The diagonal of M and the right-hand side u - G - C of the torque models: (m1, m2, m3, r1, r2, r3).
+
+    One expression for both paths: Python floats with :mod:`math` (here, :func:`qdd_scalar`) and numpy
+    arrays with ``np.sin`` / ``np.cos`` (:func:`reachboom_gym.model.dynamics._torque_qdd`), so the two
+    agree to round-off. qdd = (r1 / m1, r2 / m2, r3 / m3) where every m is > 0; the callers check.
+
+    Args:
+        t1, t2, d3: joint positions (rad, rad, m), floats or arrays of one shape.
+        w1, w2, w3: joint rates (rad/s, rad/s, m/s).
+        u0, u1, u2: torques and boom force (N*m, N*m, N).
+        k: constants from :func:`torque_constants`.
+        sin, cos: the trigonometric functions of the number type.
+
+    Returns:
+        M's diagonal (kg*m^2, kg*m^2, kg) and u - G - C (N*m, N*m, N).
+    """
+    alpha, beta, lam, mee = k.alpha, k.beta, k.lam, k.mee
+    gx, gy, gz = k.gx, k.gy, k.gz
+    ir = (alpha + beta * d3) * d3 * d3
+    s2t = sin(2.0 * t2)
+    h = 0.5 * (1.0 - s2t)
+    m1 = ir * h + k.a0
+    m2 = ir + k.a1
+    m3 = mee + lam * d3 + k.a2
+    c1, s1, c2, s2 = cos(t1), sin(t1), cos(t2), sin(t2)
+    cp, cm = c1 + 1.0, c1 - 1.0
+    ux = 0.5 * (s2 * cp - c2 * cm)
+    uy = -s1 * (c2 - s2) * _R2
+    uz = 0.5 * (c2 * cp - s2 * cm)
+    gu = gx * ux + gy * uy + gz * uz
+    g1 = _R2 * (gx * (-uy) + gy * (ux - uz) + gz * uy)  # g . du/dtheta1, du/dtheta1 = z1 x u
+    g2 = gx * (0.5 * (c2 * cp + s2 * cm)) + gy * (s1 * (c2 + s2) * _R2) + gz * (0.5 * (-s2 * cp - c2 * cm))
+    kk = mee * d3 + 0.5 * lam * d3 * d3
+    dk = mee + lam * d3
+    r1 = u0 + g1 * kk
+    r2 = u1 + g2 * kk
+    r3 = u2 + gu * dk
+    if k.coriolis:
+        dir_ = (2.0 * alpha + 3.0 * beta * d3) * d3
+        m11_2 = -ir * cos(2.0 * t2)
+        m11_3 = dir_ * h
+        r1 = r1 - (m11_2 * w2 + m11_3 * w3) * w1
+        r2 = r2 - (dir_ * w3 * w2 - 0.5 * m11_2 * w1 * w1)
+        r3 = r3 - (0.5 * lam * w3 * w3 - 0.5 * (m11_3 * w1 * w1 + dir_ * w2 * w2))
+    return m1, m2, m3, r1, r2, r3
+
+
 def qdd_scalar(
     t1: float,
     t2: float,
@@ -87,36 +149,9 @@ def qdd_scalar(
     Returns:
         (qdd1, qdd2, qdd3), or ``None`` if the mass matrix is not positive here (or NaN).
     """
-    alpha, beta, lam, mee = k.alpha, k.beta, k.lam, k.mee
-    gx, gy, gz = k.gx, k.gy, k.gz
-    ir = (alpha + beta * d3) * d3 * d3
-    s2t = math.sin(2.0 * t2)
-    h = 0.5 * (1.0 - s2t)
-    m1 = ir * h + k.a0
-    m2 = ir + k.a1
-    m3 = mee + lam * d3 + k.a2
+    m1, m2, m3, r1, r2, r3 = qdd_terms(t1, t2, d3, w1, w2, w3, u0, u1, u2, k)
     if not (m1 > 0.0 and m2 > 0.0 and m3 > 0.0):
         return None
-    c1, s1, c2, s2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
-    cp, cm = c1 + 1.0, c1 - 1.0
-    ux = 0.5 * (s2 * cp - c2 * cm)
-    uy = -s1 * (c2 - s2) * _R2
-    uz = 0.5 * (c2 * cp - s2 * cm)
-    gu = gx * ux + gy * uy + gz * uz
-    g1 = _R2 * (gx * (-uy) + gy * (ux - uz) + gz * uy)  # g . du/dtheta1, du/dtheta1 = z1 x u
-    g2 = gx * (0.5 * (c2 * cp + s2 * cm)) + gy * (s1 * (c2 + s2) * _R2) + gz * (0.5 * (-s2 * cp - c2 * cm))
-    kk = mee * d3 + 0.5 * lam * d3 * d3
-    dk = mee + lam * d3
-    r1 = u0 + g1 * kk
-    r2 = u1 + g2 * kk
-    r3 = u2 + gu * dk
-    if k.coriolis:
-        dir_ = (2.0 * alpha + 3.0 * beta * d3) * d3
-        m11_2 = -ir * math.cos(2.0 * t2)
-        m11_3 = dir_ * h
-        r1 = r1 - (m11_2 * w2 + m11_3 * w3) * w1
-        r2 = r2 - (dir_ * w3 * w2 - 0.5 * m11_2 * w1 * w1)
-        r3 = r3 - (0.5 * lam * w3 * w3 - 0.5 * (m11_3 * w1 * w1 + dir_ * w2 * w2))
     return r1 / m1, r2 / m2, r3 / m3
 
 
