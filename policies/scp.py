@@ -51,6 +51,7 @@ from reachboom_gym.config import EnvConfig
 from reachboom_gym.model import (
     BoomParams,
     check_model,
+    closed_loop_rollout,
     coriolis,
     gravity_torque,
     linearize,
@@ -599,20 +600,12 @@ class SCPPlanner:
             gains[k] = -np.linalg.solve(r + bs @ b[k], bs @ a[k])
             s = q_fb + a[k].T @ s @ (a[k] + b[k] @ gains[k])
             s = 0.5 * (s + s.T)
-        x = np.array(xs[0] if x0 is None else x0, dtype=float)
-        out_x, out_u = [x], []
         lo, hi = np.asarray(c.params.q_min), np.asarray(c.params.q_max)
-        span = hi - lo
-        for k in range(c.N):
-            u = np.clip(us[k] + gains[k] @ (x - xs[k]), -self._umax, self._umax)
-            if np.any(x[:3] < lo - span) or np.any(x[:3] > hi + span) or not np.all(np.isfinite(x)):
-                x = np.full(6, np.nan)  # diverged far outside the joint ranges: stop integrating
-            else:
-                with np.errstate(over="ignore", invalid="ignore"):  # a divergent candidate: rejected later
-                    x = discrete_step(x, u, c.dt, c.params, c.dynamics, c.substeps)
-            out_x.append(x)
-            out_u.append(u)
-        return np.stack(out_x), np.stack(out_u)
+        span = hi - lo  # diverged far outside the joint ranges: stop integrating (NaN from there on)
+        return closed_loop_rollout(
+            xs[0] if x0 is None else x0, xs, us, gains, self._umax, c.dt, c.params, c.dynamics, c.substeps,
+            divergence_box=(lo - span, hi + span),
+        )  # fmt: skip
 
     def _feasible_candidate(
         self, xn: FloatArray, un: FloatArray, x0: FloatArray
