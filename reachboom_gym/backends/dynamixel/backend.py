@@ -29,8 +29,9 @@ from __future__ import annotations
 import csv
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -48,6 +49,8 @@ from reachboom_gym.backends.dynamixel.units import (
     RAD_S_PER_VELOCITY_UNIT,
     load_units_to_fraction,
 )
+
+T = TypeVar("T")
 
 STATE_REGISTERS = ("Present_Load", "Present_Velocity", "Present_Position")
 #: the health check (torque, LED/homed, hardware error, watchdog: 2 sync reads) runs after a step at
@@ -257,27 +260,34 @@ class DynamixelBackend(Backend):
 
     def _read_state(self, event: str = "") -> tuple[float, int]:
         """Sync-read the state with bounded retries; returns (latency s, retries used)."""
-        retries = 0
         t0 = time.perf_counter()
+        res, retries = self._retrying(lambda: self.bus.sync_read(STATE_REGISTERS), "reads")
+        self._check_alerts(res.errors)
+        self._decode(res.values)
+        self._failures = 0
+        self._last_io = time.perf_counter()
+        return self._last_io - t0, retries
+
+    def _retrying(self, op: Callable[[], T], what: str) -> tuple[T, int]:
+        """``op()`` with the bounded retries of a cycle: (its result, retries used).
+
+        A lost port ends at once; other bus errors count towards ``config.max_retries`` consecutive
+        failures (the caller resets the count after a good read), then a :class:`HardwareError`.
+        """
+        retries = 0
         while True:
             try:
-                res = self.bus.sync_read(STATE_REGISTERS)
+                return op(), retries
             except BusError as e:
                 if e.kind == "port":
                     raise HardwareError(f"serial port lost: {e}") from None
                 self._failures += 1
                 retries += 1
                 if self._failures > self.config.max_retries:
+                    limit = self.config.max_retries
                     raise HardwareError(
-                        f"{self._failures} consecutive failed reads (max_retries={self.config.max_retries}); "
-                        f"last: {e}"
+                        f"{self._failures} consecutive failed {what} (max_retries={limit}); last: {e}"
                     ) from None
-                continue
-            self._check_alerts(res.errors)
-            self._decode(res.values)
-            self._failures = 0
-            self._last_io = time.perf_counter()
-            return self._last_io - t0, retries
 
     def _confirm(self, name: str, dxl_id: int) -> int | None:
         """Re-read one register before acting on an alarming value of a group read.
@@ -397,18 +407,8 @@ class DynamixelBackend(Backend):
         self._deadline += self.period
         self._t_cycle = now
         units, v = self._to_units(v)
-        retries = 0
-        while True:
-            try:
-                w = self.bus.sync_write("Goal_Velocity", dict(zip(self._ids, units.tolist(), strict=True)))
-                break
-            except BusError as e:
-                if e.kind == "port":
-                    raise HardwareError(f"serial port lost: {e}") from None
-                self._failures += 1
-                retries += 1
-                if self._failures > self.config.max_retries:
-                    raise HardwareError(f"{self._failures} consecutive failed writes; last: {e}") from None
+        goal = dict(zip(self._ids, units.tolist(), strict=True))
+        w, retries = self._retrying(lambda: self.bus.sync_write("Goal_Velocity", goal), "writes")
         r, rr = self._read_state()
         retries += rr
         self._log_row(cycle, u, v, units, w, r, lateness, retries, event)
