@@ -563,7 +563,12 @@ def run_hardware_replay(
     import tempfile
 
     from reachboom_gym.backends.dynamixel.config import DynamixelConfig, prototype_config_path
-    from reachboom_gym.backends.dynamixel.runner import hardware_env, read_log, run_episode
+    from reachboom_gym.backends.dynamixel.runner import (
+        EMULATOR_HOST_OVERRIDES,
+        hardware_env,
+        read_log,
+        run_episode,
+    )
     from reachboom_gym.backends.emulator import EmulatorProcess
 
     s = settings or PaperSettings()
@@ -576,7 +581,7 @@ def run_hardware_replay(
     options = {"init": list(s.rock_init), "goal": list(s.rock_goal)}
     try:
         with EmulatorProcess(cfg, q0=nominal.q0) as emu:
-            cfg = cfg.replace(latency_timer_ms=4.0, bus_watchdog_s=0.5, max_retries=5)
+            cfg = cfg.replace(**EMULATOR_HOST_OVERRIDES, max_retries=5)
             with hardware_env(
                 cfg,
                 port=emu.port,

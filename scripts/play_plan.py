@@ -9,17 +9,16 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-from pathlib import Path
 
 import numpy as np
 
 from policies.open_loop import OpenLoopPolicy
 from policies.scp import ScpConfig, SCPPlanner
-from reachboom_gym.backends.dynamixel.config import DynamixelConfig, prototype_config_path
 from reachboom_gym.backends.dynamixel.plots import plot_hardware
 from reachboom_gym.backends.dynamixel.runner import (
     ROCK_GRASP_OPTIONS,
-    hardware_env,
+    add_hardware_args,
+    cli_hardware_env,
     read_log,
     run_episode,
     save_plan_csv,
@@ -30,30 +29,15 @@ from reachboom_gym.model import inverse_kinematics
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--port", default=None)
-    ap.add_argument("--config", default=str(prototype_config_path()))
+    add_hardware_args(ap)
     ap.add_argument("--horizon", type=float, default=10.0, help="plan duration, s (paper: 10)")
-    ap.add_argument("--dt", type=float, default=0.1)
     ap.add_argument("--extra-steps", type=int, default=20, help="steps played after the plan (holding)")
-    ap.add_argument("--emulate", action="store_true")
-    ap.add_argument("--home", action="store_true")
-    ap.add_argument("--out", type=Path, default=Path("out/hardware"))
     args = ap.parse_args(argv)
-    overrides = {"homing": "assume_home"} if args.home or args.emulate else {}
-    # play the plan's own velocity profile (commands clamped as they leave), as the paper did
-    cfg = DynamixelConfig.from_toml(args.config, integrate_from="reference", **overrides)
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "play_plan.csv"
     with contextlib.ExitStack() as stack:
-        port = args.port
-        if args.emulate:
-            from reachboom_gym.backends.emulator import EmulatorProcess
-
-            port = stack.enter_context(EmulatorProcess(cfg)).port
-            # the emulator shares this machine's CPU with the host: a shorter USB latency term, and a
-            # Bus Watchdog tolerant of scheduler stalls a real bus would not see
-            cfg = cfg.replace(latency_timer_ms=4.0, bus_watchdog_s=0.5)
-        env = stack.enter_context(hardware_env(cfg, port=port, log_path=log, dt=args.dt))
+        # play the plan's own velocity profile (commands clamped as they leave), as the paper did
+        _, env = cli_hardware_env(stack, args, log, integrate_from="reference")
         n = int(round(args.horizon / args.dt))
         planner = SCPPlanner(ScpConfig.from_env_config(env.unwrapped.config, N=n))
         q0, qg = (

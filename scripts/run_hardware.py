@@ -10,13 +10,12 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-from pathlib import Path
 
 from policies.registry import make_policy, policy_names
-from reachboom_gym.backends.dynamixel.config import DynamixelConfig, prototype_config_path
 from reachboom_gym.backends.dynamixel.runner import (
     ROCK_GRASP_OPTIONS,
-    hardware_env,
+    add_hardware_args,
+    cli_hardware_env,
     run_episode,
     summarize_log,
 )
@@ -24,30 +23,14 @@ from reachboom_gym.backends.dynamixel.runner import (
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--port", default=None, help="serial device (default: the config's)")
-    ap.add_argument("--config", default=str(prototype_config_path()), help="hardware TOML")
+    add_hardware_args(ap)
     ap.add_argument("--policy", default="mpc", choices=policy_names())
-    ap.add_argument("--dt", type=float, default=0.1, help="control period, s")
     ap.add_argument("--max-steps", type=int, default=150)
-    ap.add_argument("--emulate", action="store_true", help="run against a freshly started emulator")
-    ap.add_argument("--home", action="store_true", help="take the boom to be at the config's home_length")
-    ap.add_argument("--out", type=Path, default=Path("out/hardware"))
     args = ap.parse_args(argv)
-    overrides = {"homing": "assume_home"} if args.home or args.emulate else {}
-    cfg = DynamixelConfig.from_toml(args.config, **overrides)
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / f"run_{args.policy}.csv"
     with contextlib.ExitStack() as stack:
-        port = args.port
-        if args.emulate:
-            from reachboom_gym.backends.emulator import EmulatorProcess
-
-            emu = stack.enter_context(EmulatorProcess(cfg))
-            port = emu.port
-            # the emulator shares this machine's CPU with the host: a shorter USB latency term, and a
-            # Bus Watchdog tolerant of scheduler stalls a real bus would not see
-            cfg = cfg.replace(latency_timer_ms=4.0, bus_watchdog_s=0.5)
-        env = stack.enter_context(hardware_env(cfg, port=port, log_path=log, dt=args.dt))
+        cfg, env = cli_hardware_env(stack, args, log)
         policy = make_policy(args.policy, env)
         res = run_episode(env, policy, ROCK_GRASP_OPTIONS, args.max_steps)
     timing = summarize_log(log, period=1.0 / cfg.rate_hz)

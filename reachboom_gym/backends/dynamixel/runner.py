@@ -7,6 +7,7 @@ these functions. Nothing here imports the ``policies`` package: a policy is any 
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import csv
 import time
@@ -72,6 +73,52 @@ def hardware_env(
         yield env
     finally:
         env.close()
+
+
+#: Host-side settings against the emulator, which shares this machine's CPU with the host: a shorter USB
+#: latency term, and a Bus Watchdog tolerant of scheduler stalls a real bus would not see.
+EMULATOR_HOST_OVERRIDES: dict[str, float] = {"latency_timer_ms": 4.0, "bus_watchdog_s": 0.5}
+
+
+def add_hardware_args(ap: argparse.ArgumentParser) -> None:
+    """The command-line options every hardware script shares: --port, --config, --dt, --emulate, --home,
+    --out (see :func:`cli_hardware_env`)."""
+    from reachboom_gym.backends.dynamixel.config import prototype_config_path
+
+    ap.add_argument("--port", default=None, help="serial device (default: the config's)")
+    ap.add_argument("--config", default=str(prototype_config_path()), help="hardware TOML")
+    ap.add_argument("--dt", type=float, default=0.1, help="control period, s")
+    ap.add_argument("--emulate", action="store_true", help="run against a freshly started emulator")
+    ap.add_argument("--home", action="store_true", help="take the boom to be at the config's home_length")
+    ap.add_argument("--out", type=Path, default=Path("out/hardware"))
+
+
+def cli_hardware_env(
+    stack: contextlib.ExitStack, args: argparse.Namespace, log_path: Path, **config_overrides: Any
+) -> tuple[DynamixelConfig, Any]:
+    """The config and the open hardware env of parsed :func:`add_hardware_args` options.
+
+    ``--home`` or ``--emulate`` assume the boom at its home length; ``--emulate`` starts an emulator of
+    the config (closed with ``stack``) and applies :data:`EMULATOR_HOST_OVERRIDES`. The env is closed
+    with ``stack``.
+
+    Args:
+        stack: the caller's exit stack.
+        args: parsed options.
+        log_path: the backend's CSV log.
+        **config_overrides: :meth:`DynamixelConfig.from_toml` overrides.
+    """
+    if args.home or args.emulate:
+        config_overrides.setdefault("homing", "assume_home")
+    cfg = DynamixelConfig.from_toml(args.config, **config_overrides)
+    port = args.port
+    if args.emulate:
+        from reachboom_gym.backends.emulator import EmulatorProcess
+
+        port = stack.enter_context(EmulatorProcess(cfg)).port
+        cfg = cfg.replace(**EMULATOR_HOST_OVERRIDES)
+    env = stack.enter_context(hardware_env(cfg, port=port, log_path=log_path, dt=args.dt))
+    return cfg, env
 
 
 def run_episode(
