@@ -33,6 +33,8 @@ It reads only the observation and the actions it returns; model, period and limi
 
 from __future__ import annotations
 
+from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -164,6 +166,8 @@ class KalmanFilter:
         self.x: FloatArray = np.zeros(model.n)
         self.P: FloatArray = np.diag(s**2)
         self.initialized = False
+        #: log density of the latest update's innovation (0 before the first update)
+        self.log_likelihood = 0.0
 
     def initialize(self, y: ArrayLike) -> FloatArray:
         """Start from measurement y (p,): measured states at y (least squares), the rest at 0."""
@@ -204,12 +208,18 @@ class KalmanFilter:
         return self.x.copy()
 
     def update(self, y: ArrayLike) -> FloatArray:
-        """Measurement update with y (p,); returns the filtered state (n,). Joseph form for P."""
+        """Measurement update with y (p,); returns the filtered state (n,). Joseph form for P.
+
+        Also sets :attr:`log_likelihood`, the log density of the innovation nu = y - C x_pred under
+        its predicted covariance S = C P C^T + R: -(nu^T S^-1 nu + log det S + p log 2 pi) / 2."""
         yy = self._measurement(y)
         m = self.model
         s = m.C @ self.P @ m.C.T + m.R
+        nu = yy - m.C @ self.x
+        _, logdet = np.linalg.slogdet(s)
+        self.log_likelihood = -0.5 * float(nu @ np.linalg.solve(s, nu) + logdet + nu.size * np.log(2 * np.pi))
         k = np.linalg.solve(s, m.C @ self.P).T
-        self.x = self.x + k @ (yy - m.C @ self.x)
+        self.x = self.x + k @ nu
         ikc = np.eye(m.n) - k @ m.C
         self.P = ikc @ self.P @ ikc.T + k @ m.R @ k.T
         return self.x.copy()
@@ -231,10 +241,106 @@ class KalmanFilter:
         self.x = np.zeros(self.model.n)
         self.P = np.diag(self.initial_std**2)
         self.initialized = False
+        self.log_likelihood = 0.0
 
     def indices(self, prefix: str) -> list[int]:
         """Indices of the states named ``prefix<i>`` for i = 0, 1, 2 (e.g. "q", "qd", "w")."""
         return [self.model.state_names.index(f"{prefix}{i}") for i in range(3)]
+
+
+class DelayBank:
+    """Multiple-model adaptive estimation (MMAE) of an unknown actuation delay: one filter per candidate.
+
+    The plant may apply each command d control periods late (a bus or link latency; d unknown, but
+    one of ``delays``). Filter j assumes delay d_j: its time update uses the input the plant received
+    over the last period, u[k-1-d_j], from the buffer of the commands sent (the standard delayed-input
+    model: with the inputs known, augmenting the state with the d buffered inputs adds no uncertainty,
+    so the buffer replaces the augmentation). Each period every filter is updated with the measurement
+    and the posterior probability of its delay is multiplied by its innovation likelihood
+    (:attr:`KalmanFilter.log_likelihood`, Magill 1965; Maybeck, *Stochastic Models, Estimation and
+    Control* vol. 2, ch. 10) and renormalized, with a floor ``floor`` so a delay once ruled out can
+    come back. The estimate is the most probable filter's (``best``); while every filter predicts
+    the same (no input yet) the first candidate wins the tie.
+
+    :meth:`ahead` is the Smith-predictor step: the estimated state ``d`` periods from now, propagated
+    with the commands already sent and not yet applied (u[k-d] .. u[k-1]); a command chosen now acts
+    on that state.
+
+    Args:
+        filter_factory: makes one fresh :class:`KalmanFilter` (the same model for every candidate).
+        delays: candidate delays, control periods (distinct integers >= 0).
+        floor: lower bound of each posterior probability (0 <= floor < 1 / len(delays)).
+    """
+
+    def __init__(self, filter_factory: Any, delays: Sequence[int] = (0,), floor: float = 1e-3) -> None:
+        ds = tuple(int(d) for d in delays)
+        if not ds or any(d != v or d < 0 for d, v in zip(ds, delays, strict=True)) or len(set(ds)) != len(ds):
+            raise ValueError(f"delays must be distinct integers >= 0 (control periods), got {delays!r}")
+        if not (np.isfinite(floor) and 0.0 <= floor < 1.0 / len(ds)):
+            raise ValueError(f"floor must be in [0, 1/{len(ds)}), got {floor!r}")
+        self.delays = ds
+        self.floor = float(floor)
+        self.filters: list[KalmanFilter] = [filter_factory() for _ in ds]
+        self.probabilities: FloatArray = np.full(len(ds), 1.0 / len(ds))
+        m = self.filters[0].model.B.shape[1]
+        self._zero = np.zeros(m)
+        #: commands sent, most recent first (u[k-1], u[k-2], ...)
+        self.sent: deque[FloatArray] = deque(maxlen=max(ds) + 1)
+
+    @property
+    def best(self) -> int:
+        """Index of the most probable candidate."""
+        return int(np.argmax(self.probabilities))
+
+    @property
+    def delay(self) -> int:
+        """The most probable delay, control periods."""
+        return self.delays[self.best]
+
+    @property
+    def initialized(self) -> bool:
+        """True once the first measurement was taken."""
+        return self.filters[0].initialized
+
+    @property
+    def x(self) -> FloatArray:
+        """The most probable filter's state (n,) (a view: projecting it changes that filter)."""
+        return self.filters[self.best].x
+
+    def _received(self, periods_ago: int) -> FloatArray:
+        """The command sent ``periods_ago + 1`` periods ago (zeros before the first)."""
+        return self.sent[periods_ago] if periods_ago < len(self.sent) else self._zero
+
+    def step(self, y: ArrayLike) -> FloatArray:
+        """Update every filter with measurement y (p,) and the posterior; returns the best state (n,)."""
+        first = not self.initialized
+        loglik = np.zeros(len(self.delays))
+        for j, (kf, d) in enumerate(zip(self.filters, self.delays, strict=True)):
+            kf.step(None if first else self._received(d), y)
+            loglik[j] = kf.log_likelihood
+        if not first and len(self.delays) > 1:
+            logp = np.log(self.probabilities) + loglik
+            p = np.exp(logp - logp.max())
+            p /= p.sum()
+            p = np.maximum(p, self.floor)
+            self.probabilities = p / p.sum()
+        return self.x.copy()
+
+    def record(self, u: ArrayLike) -> None:
+        """Remember the command u (m,) sent after the latest :meth:`step`."""
+        self.sent.appendleft(np.asarray(u, dtype=float).reshape(-1).copy())
+
+    def ahead(self, z: ArrayLike | None = None, periods: int | None = None) -> FloatArray:
+        """The state ``periods`` (None: the best delay) ahead of z (None: the best estimate), (n,).
+
+        z_{i+1} = A z_i + B u for the commands u[k-periods] .. u[k-1] that the plant applies next.
+        """
+        d = self.delay if periods is None else int(periods)
+        out = np.array(self.x if z is None else z, dtype=float)
+        m = self.filters[0].model
+        for i in range(d - 1, -1, -1):
+            out = m.A @ out + m.B @ self._received(i)
+        return out
 
 
 #: Default tuning of the accel-model filter (``EstimatingPolicy.for_accel``), chosen on reset seeds 0-9
@@ -281,8 +387,15 @@ class EstimatingPolicy(BasePolicy):
         compensate: bool = True,
         q_range: tuple[ArrayLike, ArrayLike] | None = None,
         w_bound: float = 1.0,
+        delays: Sequence[int] = (0,),
+        predict_delay: bool = True,
+        delay_floor: float = 1e-3,
     ) -> None:
         super().__init__(u_max, clip=True)
+        DelayBank(filter_factory, delays, delay_floor)  # validates delays and floor
+        self.delays = tuple(int(d) for d in delays)
+        self.delay_floor = float(delay_floor)
+        self.predict_delay = bool(predict_delay)
         if not (np.isfinite(w_bound) and 0.0 < w_bound <= 1.0):
             raise ValueError(f"w_bound must be in (0, 1] (a fraction of u_max), got {w_bound!r}")
         self.w_bound = float(w_bound)
@@ -309,8 +422,7 @@ class EstimatingPolicy(BasePolicy):
         self.inner = inner
         self.filter_factory = filter_factory
         self.compensate = bool(compensate)
-        self._filters: dict[int, KalmanFilter] = {}
-        self._last_u: dict[int, FloatArray] = {}
+        self._filters: dict[int, DelayBank] = {}
         self._starts: set[int] = set()
         self.last_estimate: dict[int, FloatArray] = {}
         self._info: dict[str, Any] = {}
@@ -331,6 +443,9 @@ class EstimatingPolicy(BasePolicy):
         q_range: tuple[ArrayLike, ArrayLike] | None = None,
         w_bound: float = 1.0,
         w_prior: float = 1.0,
+        delays: Sequence[int] = (0,),
+        predict_delay: bool = True,
+        delay_floor: float = 1e-3,
     ) -> EstimatingPolicy:
         """The wrapper with the accel-model filter of :func:`accel_disturbance_model` (see its args);
         ``sigma_accel=None`` is :data:`DEFAULT_ACCEL_RATE` * u_max, ``sigma_w=None``
@@ -346,7 +461,10 @@ class EstimatingPolicy(BasePolicy):
         std = np.ones(model.n)
         for i in range(3):
             std[k * i + 2] = w_prior * um[i]
-        return cls(inner, lambda: KalmanFilter(model, std), u_max, compensate, q_range, w_bound)
+        return cls(
+            inner, lambda: KalmanFilter(model, std), u_max, compensate, q_range, w_bound, delays,
+            predict_delay, delay_floor,
+        )  # fmt: skip
 
     @classmethod
     def from_env(cls, env: Any, inner: Any = None, **kwargs: Any) -> EstimatingPolicy:
@@ -371,18 +489,20 @@ class EstimatingPolicy(BasePolicy):
     def _predict(self, obs: FloatArray) -> FloatArray:
         filtered = np.array(obs, dtype=float, copy=True)
         for i in range(obs.shape[0]):
-            kf = self._filters.get(i)
-            if kf is None:
-                kf = self._filters[i] = self.filter_factory()
+            bank = self._filters.get(i)
+            if bank is None:
+                bank = self._filters[i] = DelayBank(self.filter_factory, self.delays, self.delay_floor)
                 self._starts.add(i)
-            y = np.concatenate((obs[i, _Q], obs[i, _QD]))
-            kf.step(self._last_u.get(i), y)
-            self._project(kf)
-            z = kf.x.copy()
-            filtered[i, _Q] = z[self.iq]
-            filtered[i, _QD] = z[self.iqd]
-            filtered[i, _PEE] = forward_kinematics(z[self.iq])
+            bank.step(np.concatenate((obs[i, _Q], obs[i, _QD])))
+            for kf in bank.filters:
+                self._project(kf.x)
+            z = bank.x.copy()
             self.last_estimate[i] = z
+            # Smith predictor: plan from the state the next command will act on
+            zp = self._project(bank.ahead(z)) if self.predict_delay and bank.delay > 0 else z
+            filtered[i, _Q] = zp[self.iq]
+            filtered[i, _QD] = zp[self.iqd]
+            filtered[i, _PEE] = forward_kinematics(zp[self.iq])
         starts = np.array([i in self._starts for i in range(obs.shape[0])])
         self._starts.clear()
         u, _ = self.inner.predict(filtered, episode_start=starts, deterministic=True)
@@ -395,26 +515,32 @@ class EstimatingPolicy(BasePolicy):
             u = u - w
         u = np.clip(u, -self.u_max, self.u_max)
         for i in range(obs.shape[0]):
-            self._last_u[i] = u[i].copy()
-        self._info = {"x_hat": filtered[0, :6].copy(), "w_hat": w[0].copy()}
+            self._filters[i].record(u[i])
+        b0 = self._filters[0]
+        self._info = {
+            "x_hat": filtered[0, :6].copy(),
+            "w_hat": w[0].copy(),
+            "delay_hat": b0.delay,
+            "delay_probabilities": b0.probabilities.copy(),
+        }
         return u
 
-    def _project(self, kf: KalmanFilter) -> None:
-        """Clip the estimated q into the joint range; at a stop, drop a rate pointing out of it."""
-        q, qd = kf.x[self.iq], kf.x[self.iqd]
+    def _project(self, z: FloatArray) -> FloatArray:
+        """Clip the estimated q of state z (in place) into the joint range; at a stop, drop a rate
+        pointing out of it. Returns z."""
+        q, qd = z[self.iq], z[self.iqd]
         qc = np.clip(q, self.q_lo, self.q_hi)
         out = ((qc <= self.q_lo) & (qd < 0)) | ((qc >= self.q_hi) & (qd > 0))
-        kf.x[self.iq] = qc
-        kf.x[self.iqd] = np.where(out, 0.0, qd)
+        z[self.iq] = qc
+        z[self.iqd] = np.where(out, 0.0, qd)
+        return z
 
     def _reset_index(self, index: int) -> None:
         self._filters.pop(index, None)
-        self._last_u.pop(index, None)
         self.last_estimate.pop(index, None)
 
     def _reset_all(self) -> None:
         self._filters.clear()
-        self._last_u.clear()
         self.last_estimate.clear()
         self._starts.clear()
         self._info = {}

@@ -15,6 +15,10 @@ from policies.pd import PDPolicy
 
 PolicyFactory = Callable[..., Any]
 
+#: Candidate actuation delays (control periods) of ``mpc_robust``'s filter bank (policies.estimation.
+#: DelayBank): none, the hardware bus's one period, and up to a slow relayed link's 0.3 s.
+ROBUST_DELAYS = (0, 1, 2, 3)
+
 _REGISTRY: dict[str, PolicyFactory] = {
     "pd": PDPolicy.from_env,
     "pd_saturated": lambda env, **kw: PDPolicy.from_env(env, saturate=True, **kw),
@@ -24,7 +28,9 @@ _REGISTRY: dict[str, PolicyFactory] = {
     "mpc_offset_free": lambda env, **kw: MPCPolicy.from_env(env, disturbance_gain=0.3, **kw),
     # SCP-MPC planning from a Kalman filter's estimate, offset-free (input disturbance estimated and
     # compensated; policies.estimation)
-    "mpc_robust": lambda env, **kw: EstimatingPolicy.from_env(env, MPCPolicy.from_env(env, **kw)),
+    "mpc_robust": lambda env, **kw: EstimatingPolicy.from_env(
+        env, MPCPolicy.from_env(env, **kw), delays=ROBUST_DELAYS
+    ),
     # the same filter without the disturbance compensation (state estimation only)
     "mpc_kf": lambda env, **kw: EstimatingPolicy.from_env(
         env, MPCPolicy.from_env(env, **kw), compensate=False
