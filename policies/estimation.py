@@ -248,6 +248,10 @@ class KalmanFilter:
         return [self.model.state_names.index(f"{prefix}{i}") for i in range(3)]
 
 
+#: Periods of a flat measured rate against the model's acceleration that identify a speed cap.
+_PLATEAU_PERIODS = 3
+
+
 class DelayBank:
     """Multiple-model adaptive estimation (MMAE) of an unknown actuation delay: one filter per candidate.
 
@@ -272,7 +276,13 @@ class DelayBank:
         floor: lower bound of each posterior probability (0 <= floor < 1 / len(delays)).
     """
 
-    def __init__(self, filter_factory: Any, delays: Sequence[int] = (0,), floor: float = 1e-3) -> None:
+    def __init__(
+        self,
+        filter_factory: Any,
+        delays: Sequence[int] = (0,),
+        floor: float = 1e-3,
+        rate_cap_change: ArrayLike | None = None,
+    ) -> None:
         ds = tuple(int(d) for d in delays)
         if not ds or any(d != v or d < 0 for d, v in zip(ds, delays, strict=True)) or len(set(ds)) != len(ds):
             raise ValueError(f"delays must be distinct integers >= 0 (control periods), got {delays!r}")
@@ -286,6 +296,22 @@ class DelayBank:
         self._zero = np.zeros(m)
         #: commands sent, most recent first (u[k-1], u[k-2], ...)
         self.sent: deque[FloatArray] = deque(maxlen=max(ds) + 1)
+        kf = self.filters[0]
+        names = kf.model.state_names
+        self._iqd = kf.indices("qd")
+        self._iw = kf.indices("w") if all(f"w{i}" in names for i in range(3)) else None
+        self.dt = float(kf.model.A[kf.indices("q")[0], self._iqd[0]])
+        if rate_cap_change is None:
+            self.rate_cap_change = None
+        else:
+            self.rate_cap_change = _positive_triple("rate_cap_change", rate_cap_change)
+        #: identified joint speed caps (3,), inf where none was seen (see :meth:`_identify_caps`)
+        self.rate_cap: FloatArray = np.full(3, np.inf)
+        self._plateau = np.zeros(3, dtype=int)
+        self._expected = np.zeros(3)
+        self._v_last: FloatArray | None = None
+        #: each filter's disturbance estimate (len(delays), 3) after the last few updates, newest last
+        self._w_history: deque[FloatArray] = deque(maxlen=_PLATEAU_PERIODS)
 
     @property
     def best(self) -> int:
@@ -311,13 +337,67 @@ class DelayBank:
         """The command sent ``periods_ago + 1`` periods ago (zeros before the first)."""
         return self.sent[periods_ago] if periods_ago < len(self.sent) else self._zero
 
+    def _capped(self, z: FloatArray, u: FloatArray) -> FloatArray:
+        """The input u (3,) as the plant applies it from state z under the identified speed caps: the
+        model acceleration u + w clipped so that |qd| ends the period at most at the cap (the
+        deployer's no-load speed law of the plant, ``DeployRateBackend``)."""
+        if not np.any(np.isfinite(self.rate_cap)):
+            return u
+        w = np.zeros(3) if self._iw is None else z[self._iw]
+        v, cap = z[self._iqd], self.rate_cap
+        a = np.clip(u + w, (-cap - v) / self.dt, (cap - v) / self.dt)
+        return np.where(np.isfinite(cap), a - w, u)
+
+    def _identify_caps(self, y: FloatArray) -> None:
+        """Speed-cap identification from the measured rates y[3:] (conditioned integration).
+
+        A joint is on a speed cap when, for 3 periods in a row (``_PLATEAU_PERIODS``), the acceleration
+        the best filter's model expected (its input plus its disturbance estimate) pushed the way the
+        joint moves while the measured rate changed by less than a tenth of what that acceleration
+        would have added, and together those periods should have changed the rate by at least
+        ``rate_cap_change`` (a coarse rate reading, e.g. a quantized encoder's, stays flat while a weak
+        acceleration builds up less than one step: that does not qualify). Noise (a rate that jitters)
+        and stiction (a joint at rest) do not qualify; a joint slowed by friction does not either once
+        its disturbance estimate has absorbed the friction (the model then expects no acceleration).
+        The cap is the plateau speed; from then on the filters predict with :meth:`_capped`, so the
+        disturbance estimate does not wind up explaining a speed the actuator cannot exceed, and what
+        the plateau's periods wound into it is undone (each filter's w of that joint goes back to its
+        value before the plateau)."""
+        v = y[3:]
+        if self.rate_cap_change is None or self._v_last is None or not self.sent:
+            self._v_last = v.copy()
+            return
+        kf = self.filters[self.best]
+        a = self._capped(kf.x, self._received(self.delay)) + (0.0 if self._iw is None else kf.x[self._iw])
+        dv = v - self._v_last
+        pushing = (np.sign(a) == np.sign(v)) & (v != 0)
+        flat = np.abs(dv) <= 0.1 * np.abs(a) * self.dt
+        on = pushing & flat
+        self._plateau = np.where(on, self._plateau + 1, 0)
+        self._expected = np.where(on, self._expected + np.abs(a) * self.dt, 0.0)
+        hit = (self._plateau >= _PLATEAU_PERIODS) & (self._expected >= self.rate_cap_change)
+        hit &= ~np.isfinite(self.rate_cap)
+        self.rate_cap = np.where(hit, np.abs(v), self.rate_cap)
+        self._v_last = v.copy()
+        if np.any(hit) and self._iw is not None and len(self._w_history) == _PLATEAU_PERIODS:
+            # the plateau's periods were the cap's doing: undo what they wound into w
+            before = self._w_history[0]
+            for j, f in enumerate(self.filters):
+                iw = np.asarray(self._iw)[hit]
+                f.x[iw] = before[j, hit]
+
     def step(self, y: ArrayLike) -> FloatArray:
         """Update every filter with measurement y (p,) and the posterior; returns the best state (n,)."""
         first = not self.initialized
+        yy = np.asarray(y, dtype=float).reshape(-1)
+        if not first:
+            self._identify_caps(yy)
         loglik = np.zeros(len(self.delays))
         for j, (kf, d) in enumerate(zip(self.filters, self.delays, strict=True)):
-            kf.step(None if first else self._received(d), y)
+            kf.step(None if first else self._capped(kf.x, self._received(d)), yy)
             loglik[j] = kf.log_likelihood
+        if self._iw is not None:
+            self._w_history.append(np.array([kf.x[self._iw] for kf in self.filters]))
         if not first and len(self.delays) > 1:
             logp = np.log(self.probabilities) + loglik
             p = np.exp(logp - logp.max())
@@ -339,7 +419,7 @@ class DelayBank:
         out = np.array(self.x if z is None else z, dtype=float)
         m = self.filters[0].model
         for i in range(d - 1, -1, -1):
-            out = m.A @ out + m.B @ self._received(i)
+            out = m.A @ out + m.B @ self._capped(out, self._received(i))
         return out
 
 
@@ -360,6 +440,13 @@ DEFAULT_SIGMA_QD = 0.1
 DEFAULT_ACCEL_RATE = 0.5
 #: sigma_w as a fraction of the actuator limit (per control period).
 DEFAULT_DISTURBANCE_RATE = 0.3
+#: Speed-cap identification (``DelayBank``): the least rate change, as a fraction of the joint speed
+#: limit, that the model expected over the plateau's periods while the measured rate stayed flat. 0.1
+#: qd_max: 0.017 m/s on the boom (6 steps of a 1024-tick encoder's rate reading, 0.0026 m/s); on a
+#: gimbal 0.1 rad/s, more than its acceleration limit builds up in 3 periods (0.0225 rad/s, below one
+#: step of the XL430's own rate reading, 0.024 rad/s), so a gimbal plateau cannot be told from the
+#: reading's resolution and is never declared a cap.
+RATE_CAP_CHANGE_FRACTION = 0.1
 
 
 class EstimatingPolicy(BasePolicy):
@@ -390,9 +477,16 @@ class EstimatingPolicy(BasePolicy):
         delays: Sequence[int] = (0,),
         predict_delay: bool = True,
         delay_floor: float = 1e-3,
+        identify_rate_caps: bool = False,
+        qd_max: ArrayLike | None = None,
     ) -> None:
         super().__init__(u_max, clip=True)
-        DelayBank(filter_factory, delays, delay_floor)  # validates delays and floor
+        self.rate_cap_change: FloatArray | None = None
+        if identify_rate_caps:
+            if qd_max is None:
+                raise ValueError("identify_rate_caps needs qd_max (the joint speed limits, 3 numbers > 0)")
+            self.rate_cap_change = RATE_CAP_CHANGE_FRACTION * _positive_triple("qd_max", qd_max)
+        DelayBank(filter_factory, delays, delay_floor, self.rate_cap_change)  # validates the arguments
         self.delays = tuple(int(d) for d in delays)
         self.delay_floor = float(delay_floor)
         self.predict_delay = bool(predict_delay)
@@ -446,6 +540,8 @@ class EstimatingPolicy(BasePolicy):
         delays: Sequence[int] = (0,),
         predict_delay: bool = True,
         delay_floor: float = 1e-3,
+        identify_rate_caps: bool = False,
+        qd_max: ArrayLike | None = None,
     ) -> EstimatingPolicy:
         """The wrapper with the accel-model filter of :func:`accel_disturbance_model` (see its args);
         ``sigma_accel=None`` is :data:`DEFAULT_ACCEL_RATE` * u_max, ``sigma_w=None``
@@ -463,7 +559,7 @@ class EstimatingPolicy(BasePolicy):
             std[k * i + 2] = w_prior * um[i]
         return cls(
             inner, lambda: KalmanFilter(model, std), u_max, compensate, q_range, w_bound, delays,
-            predict_delay, delay_floor,
+            predict_delay, delay_floor, identify_rate_caps, qd_max,
         )  # fmt: skip
 
     @classmethod
@@ -479,6 +575,7 @@ class EstimatingPolicy(BasePolicy):
         if inner is None:
             raise ValueError("give the inner policy")
         kwargs.setdefault("q_range", (cfg.params.q_min, cfg.params.q_max))
+        kwargs.setdefault("qd_max", cfg.params.qd_max)
         return cls.for_accel(inner, cfg.dt, cfg.u_max_array, **kwargs)
 
     @property
@@ -491,7 +588,9 @@ class EstimatingPolicy(BasePolicy):
         for i in range(obs.shape[0]):
             bank = self._filters.get(i)
             if bank is None:
-                bank = self._filters[i] = DelayBank(self.filter_factory, self.delays, self.delay_floor)
+                bank = self._filters[i] = DelayBank(
+                    self.filter_factory, self.delays, self.delay_floor, self.rate_cap_change
+                )
                 self._starts.add(i)
             bank.step(np.concatenate((obs[i, _Q], obs[i, _QD])))
             for kf in bank.filters:
@@ -522,6 +621,7 @@ class EstimatingPolicy(BasePolicy):
             "w_hat": w[0].copy(),
             "delay_hat": b0.delay,
             "delay_probabilities": b0.probabilities.copy(),
+            "rate_cap": b0.rate_cap.copy(),
         }
         return u
 

@@ -29,7 +29,7 @@ _REGISTRY: dict[str, PolicyFactory] = {
     # SCP-MPC planning from a Kalman filter's estimate, offset-free (input disturbance estimated and
     # compensated; policies.estimation)
     "mpc_robust": lambda env, **kw: EstimatingPolicy.from_env(
-        env, MPCPolicy.from_env(env, **kw), delays=ROBUST_DELAYS
+        env, MPCPolicy.from_env(env, **kw), delays=ROBUST_DELAYS, identify_rate_caps=True
     ),
     # the same filter without the disturbance compensation (state estimation only)
     "mpc_kf": lambda env, **kw: EstimatingPolicy.from_env(
