@@ -38,6 +38,18 @@ _REGISTRY: dict[str, PolicyFactory] = {
 }
 
 
+#: Revision of a registered policy whose behaviour changed under the same name: the robustness study
+#: puts it in its cells' keys (``policies.robustness.StudyConfig.cells``), so a resumed study recomputes
+#: the changed policy's cells instead of reusing results of the old one. Bump it with every change
+#: of a policy's behaviour. mpc_robust 2: the delay bank and the speed-cap identification.
+POLICY_VERSIONS: dict[str, int] = {"mpc_robust": 2}
+
+
+def policy_version(name: str) -> int | None:
+    """The revision of policy ``name`` (:data:`POLICY_VERSIONS`), None for one never revised."""
+    return POLICY_VERSIONS.get(name)
+
+
 def register_policy(name: str, factory: PolicyFactory, overwrite: bool = False) -> None:
     """Register ``factory(env, **kwargs) -> policy`` under ``name``."""
     if not name or not isinstance(name, str):

@@ -64,6 +64,25 @@ DEFAULT_POLICIES = (
     "learned:distilled_mpc",
     "learned:ppo",
 )
+#: What each SCP-MPC variant of the study is, for the report (the variants are registered in
+#: :mod:`policies.registry`; the estimator is :mod:`policies.estimation`).
+MPC_NOTES: dict[str, str] = {
+    "mpc": "SCP-MPC (real-time iteration, 10 s receding horizon) on the measured state",
+    "mpc_speed_limited": "the same with the joint-speed limits as planner state bounds",
+    "mpc_offset_free": "the same with an input-disturbance estimate from the velocity innovation (gain 0.3), "
+    "subtracted from the command",
+    "mpc_kf": "SCP-MPC on the estimate of a Kalman filter (accel model with an input-disturbance state per "
+    "joint, no delay, no compensation)",
+    "mpc_robust": "SCP-MPC behind the filter bank of `policies.estimation.DelayBank`: one Kalman filter "
+    "(accel model + input disturbance w per joint, q'' = u + w) per candidate actuation delay of 0-3 "
+    "periods, each predicting with the command the plant received (u[k-d], the delayed-input model), "
+    "weighted by innovation likelihood (MMAE); the MPC plans from the most probable filter's state "
+    "propagated over that delay with the commands already sent (Smith predictor) and the estimated w is "
+    "subtracted from its command (offset-free). A joint whose measured rate stays flat while the model "
+    "expects it to accelerate is identified as speed-capped (the deployer's no-load speed): the filters "
+    "then predict with the capped input, so w does not wind up. It reads only observations and its own "
+    "commands: delay and cap are identified online, never read from the env",
+}
 #: The policies run on the breaking-point (stress) grid: the SCP-MPC variants the target is about.
 DEFAULT_STRESS_POLICIES = ("mpc", "mpc_offset_free", "mpc_kf", "mpc_robust")
 #: The env of the study (the accel model; gravity only matters to the torque-plant perturbations, and
@@ -134,7 +153,9 @@ class StudyConfig:
 
     def cells(self) -> list[dict[str, Any]]:
         """The sweep's cells: for each policy, the nominal cell then every (perturbation, level) of the
-        grid (``"grid": "default"``); then the stress grid's for each stress policy (``"stress"``)."""
+        grid (``"grid": "default"``); then the stress grid's for each stress policy (``"stress"``).
+        A revised policy's cells carry its ``policy_version`` (:data:`policies.registry.POLICY_VERSIONS`),
+        so its key changes with it and a resumed study recomputes it."""
         common = {
             "goals": int(self.goals),
             "goal_seed": int(self.goal_seed),
@@ -143,20 +164,28 @@ class StudyConfig:
             "env_kwargs": dict(self.env_kwargs),
             "cvar_alpha": float(self.cvar_alpha),
         }
+        from policies.registry import policy_version
+
+        def tagged(pol: str, cell: dict[str, Any]) -> dict[str, Any]:
+            v = policy_version(pol)
+            return {**cell, **common, **({"policy_version": v} if v is not None else {})}
+
         out = []
         for pol in self.policies:
-            out.append({"policy": pol, "perturbation": "nominal", "level": 0.0, "grid": "default", **common})
+            out.append(
+                tagged(pol, {"policy": pol, "perturbation": "nominal", "level": 0.0, "grid": "default"})
+            )
             for name, levels in self.grid.items():
                 for lv in levels:
                     if float(lv) != 0.0:
                         cell = {"policy": pol, "perturbation": name, "level": float(lv), "grid": "default"}
-                        out.append({**cell, **common})
+                        out.append(tagged(pol, cell))
         for pol in self.stress_policies:
             for name, levels in self.stress_grid.items():
                 for lv in levels:
                     if float(lv) != 0.0:
                         cell = {"policy": pol, "perturbation": name, "level": float(lv), "grid": "stress"}
-                        out.append({**cell, **common})
+                        out.append(tagged(pol, cell))
         return out
 
 
@@ -655,6 +684,11 @@ def _md_header(study: StudyResult, wall_time_s: float | None) -> list[str]:
         n = sum(1 for r in study.rows if _in(r, grid))
         if span is not None and n:
             lines += [f"The {what}: {n} cells, first start to last finish {span:.0f} s of wall time.", ""]
+    notes = [p for p in _mpc_policies(study, None) if p in MPC_NOTES]
+    if notes:
+        lines += ["## The SCP-MPC variants", ""]
+        lines += [f"- `{p}`: {MPC_NOTES[p]}." for p in notes]
+        lines.append("")
     lines += ["## Perturbations", "", "| name | what | level means |", "|---|---|---|"]
     for name in _perturbations_of(study):
         p = PERTURBATIONS.get(name)

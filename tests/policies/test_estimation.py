@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 import reachboom_gym  # noqa: F401
 from policies.estimation import (
+    DelayBank,
     EstimatingPolicy,
     KalmanFilter,
     LinearModel,
@@ -222,3 +223,129 @@ def test_registry_entries_and_bad_wrapper_inputs() -> None:
         EstimatingPolicy.for_accel(PDPolicy.from_env(env), DT, [1.0, -1.0, 1.0])
     with pytest.raises(ValueError, match="q_range"):
         EstimatingPolicy.for_accel(PDPolicy.from_env(env), DT, U_MAX, q_range=([0, 0, 1], [0, 0, 0]))
+
+
+# ----------------------------------------------------------------------- delay bank and speed caps
+def _accel_filter_factory() -> Any:
+    model = accel_disturbance_model(DT, 0.01, 0.1, 0.5 * U_MAX, 0.3 * U_MAX)  # the study's tuning
+    std = np.ones(9)
+    std[[2, 5, 8]] = U_MAX
+    return lambda: KalmanFilter(model, std)
+
+
+def _run_delayed_plant(bank: DelayBank, delay: int, steps: int = 150, seed: int = 0) -> dict[str, Any]:
+    """Double integrator whose input arrives ``delay`` periods late, under piecewise-constant random
+    commands; the bank filters it. Returns the worst rate-estimate error after step 50 (3,) and the
+    worst error of the Smith prediction ``bank.ahead()`` against the true state ``bank.delay`` later."""
+    rng = np.random.default_rng(seed)
+    x = np.array([0.1, -0.2, 0.5, 0.0, 0.0, 0.0])
+    queue = [np.zeros(3)] * delay
+    u = np.zeros(3)
+    truth, ahead, est = [], [], []
+    for k in range(steps):
+        y = x + np.concatenate((0.001 * rng.normal(size=3), 0.01 * rng.normal(size=3)))
+        z = bank.step(y)
+        truth.append(x.copy())
+        est.append(z[[1, 4, 7]])
+        ahead.append((k + bank.delay, bank.ahead(z)[[0, 3, 6]]))
+        if k % 5 == 0:
+            u = rng.uniform(-0.8, 0.8, 3) * U_MAX
+        bank.record(u)
+        queue.append(u)
+        a = queue.pop(0)
+        x = np.concatenate((x[:3] + DT * x[3:] + 0.5 * DT * DT * a, x[3:] + DT * a))
+    t = np.array(truth)
+    rate_err = np.max(np.abs(np.array(est)[50:] - t[50:, 3:]), axis=0)
+    pred_err = np.max([np.abs(p - t[j, :3]) for j, p in ahead[50:] if j < steps], axis=0)
+    return {"rate_error": rate_err, "ahead_error": pred_err}
+
+
+@pytest.mark.parametrize("delay", [0, 1, 2, 3])
+def test_delay_bank_identifies_the_actuation_delay(delay: int) -> None:
+    bank = DelayBank(_accel_filter_factory(), (0, 1, 2, 3))
+    out = _run_delayed_plant(bank, delay)
+    assert bank.delay == delay and bank.probabilities[bank.best] > 0.8, bank.probabilities
+    # the delayed-input filter's rate estimate is as good as the undelayed filter's on an undelayed plant
+    assert np.all(out["rate_error"] < [0.008, 0.008, 0.02]), out
+    # and the Smith prediction d periods ahead lands on the state the plant then has
+    assert np.all(out["ahead_error"] < [0.003, 0.003, 0.01]), out
+
+
+def test_a_filter_that_ignores_a_3_period_delay_mis_estimates_the_rates() -> None:
+    old = _run_delayed_plant(DelayBank(_accel_filter_factory(), (0,)), 3)
+    new = _run_delayed_plant(DelayBank(_accel_filter_factory(), (0, 1, 2, 3)), 3)
+    assert np.all(old["rate_error"] > 3 * new["rate_error"]), (old, new)
+
+
+def _episode(env: gym.Env, policy: Any, seed: int) -> tuple[bool, list[dict[str, Any]]]:
+    obs, _ = env.reset(seed=seed)
+    policy.reset()
+    infos = []
+    for _ in range(env.unwrapped.config.max_episode_steps):  # type: ignore[attr-defined]
+        obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
+        infos.append(dict(policy.last_info))
+        if term or trunc:
+            break
+    return bool(info["is_success"]), infos
+
+
+def test_mpc_robust_plans_through_a_3_period_delay_where_the_undelayed_filter_fails() -> None:
+    from reachboom_gym.perturbations import make_env
+
+    env = make_env("delay", 3, gravity="mars")
+    old = EstimatingPolicy.from_env(env, MPCPolicy.from_env(env))  # the filter without the delay bank
+    ok_old, _ = _episode(env, old, seed=0)
+    ok_new, infos = _episode(env, make_policy("mpc_robust", env), seed=0)
+    assert not ok_old and ok_new
+    assert infos[-1]["delay_hat"] == 3
+
+
+def test_no_disturbance_wind_up_against_the_deployers_speed_cap() -> None:
+    from reachboom_gym.perturbations import make_env
+
+    env = make_env("deploy_rate", 2, gravity="mars")  # boom capped at 0.086 m/s
+    cap = env.unwrapped.config.params.qd_max[2] / 2  # type: ignore[attr-defined]
+
+    def robust(identify: bool) -> EstimatingPolicy:
+        return EstimatingPolicy.from_env(
+            env, MPCPolicy.from_env(env), delays=(0, 1, 2, 3), identify_rate_caps=identify
+        )
+
+    ok_old, old = _episode(env, robust(False), seed=2)
+    ok_new, new = _episode(env, robust(True), seed=2)
+    w_old = max(abs(i["w_hat"][2]) for i in old)
+    capped = [i for i in new if np.isfinite(i["rate_cap"][2])]
+    assert len(capped) > 0.7 * len(new)  # identified within the first few periods of the plateau
+    w_new = max(abs(i["w_hat"][2]) for i in capped)
+    # without the cap the estimate explains the missing acceleration as a disturbance, up to the
+    # limit, and the boom overshoots; with it (once identified) the estimate stays small and the
+    # episode succeeds
+    assert w_old > 0.8 * U_MAX[2] and not ok_old, w_old
+    assert w_new < 0.1 * U_MAX[2] and ok_new, w_new
+    assert new[-1]["rate_cap"][2] == pytest.approx(cap, rel=0.03)
+    assert np.all(np.isinf(new[-1]["rate_cap"][:2]))
+
+
+@pytest.mark.parametrize(
+    ("name", "level", "seed"), [("quantization", 1, 3), ("friction", 0.5, 0), ("sensor_noise", 0.01, 0)]
+)
+def test_no_speed_cap_is_identified_where_there_is_none(name: str, level: float, seed: int) -> None:
+    from reachboom_gym.perturbations import make_env
+
+    env = make_env(name, level, gravity="mars")
+    ok, infos = _episode(env, make_policy("mpc_robust", env), seed=seed)
+    assert ok and all(np.all(np.isinf(i["rate_cap"])) for i in infos)
+
+
+def test_bad_delay_bank_inputs_raise() -> None:
+    f = _accel_filter_factory()
+    for delays in ((), (0, 0), (-1,), (0.5,)):
+        with pytest.raises(ValueError, match="delays"):
+            DelayBank(f, delays)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="floor"):
+        DelayBank(f, (0, 1), floor=0.5)
+    with pytest.raises(ValueError, match="rate_cap_change"):
+        DelayBank(f, (0,), rate_cap_change=[0.1, -1.0, 0.1])
+    env = gym.make("ReachBoom-v0", gravity="mars")
+    with pytest.raises(ValueError, match="qd_max"):
+        EstimatingPolicy.for_accel(PDPolicy.from_env(env), DT, U_MAX, identify_rate_caps=True)

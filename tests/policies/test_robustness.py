@@ -161,3 +161,24 @@ def test_safety_is_judged_on_the_true_state_not_the_noisy_observation() -> None:
     assert np.array_equal(env.states[-1], env.unwrapped.state)
     assert not true["left_range"] and true["violation_steps"] == 0 and true["peak_speed_ratio"] == 0.0
     assert noisy["left_range"]  # the noisy reading dips below 0.05 m
+
+
+def test_a_revised_policy_is_recomputed_not_resumed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import policies.registry as registry
+    from policies.sweep import cell_key
+
+    cfg = StudyConfig(policies=("pd", "pd_saturated"), grid={"delay": (1.0,)}, stress_grid={}, goals=1)
+    first = run_study(cfg, tmp_path / "cells.jsonl", workers=1, progress=False)
+    assert first.computed == 4
+    keys = {c["policy"]: cell_key(c) for c in cfg.cells() if c["perturbation"] == "nominal"}
+    # pd is revised: its cells get a new key, so resuming recomputes them and keeps pd_saturated's
+    monkeypatch.setitem(registry.POLICY_VERSIONS, "pd", 7)
+    cells = cfg.cells()
+    assert all(c.get("policy_version") == 7 for c in cells if c["policy"] == "pd")
+    assert all("policy_version" not in c for c in cells if c["policy"] == "pd_saturated")
+    new_keys = {c["policy"]: cell_key(c) for c in cells if c["perturbation"] == "nominal"}
+    assert new_keys["pd"] != keys["pd"] and new_keys["pd_saturated"] == keys["pd_saturated"]
+    again = run_study(cfg, tmp_path / "cells.jsonl", workers=1, progress=False)
+    assert again.computed == 2 and len(again.rows) == 4
+    # the study's own revised policy carries its version
+    assert registry.policy_version("mpc_robust") == registry.POLICY_VERSIONS["mpc_robust"] >= 2
