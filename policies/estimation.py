@@ -26,9 +26,26 @@ from the estimated state is the offset-free plan, and its steady-state target in
 (reached without an offset while |w_hat| stays inside the limits; the limits are enforced by the clip).
 It reads only the observation and the actions it returns; model, period and limits are passed in.
 
+Two plant facts a disturbance state cannot absorb are identified online by :class:`DelayBank` (the
+wrapper's filter is always a bank; with one candidate delay and no cap identification it is the plain
+filter above):
+
+- an *actuation delay* of d periods (the plant applies u[k-d]): integral action on an undelayed model
+  fights it (the estimate chases the lag and the closed loop oscillates; ``mpc_robust`` before the bank:
+  15 % success at 0.3 s). The bank runs one filter per candidate d with the delayed-input model
+  (predicting with the buffered command u[k-1-d]), weighs them by innovation likelihood (MMAE), and the
+  wrapper hands the inner policy the most probable filter's state propagated d periods ahead with the
+  commands already sent (a Smith predictor), the state its next command acts on. ``delays`` are the
+  candidates (the wrapper's default: 0 only; ``mpc_robust``: 0-3 periods, from none through the bus's
+  one period to a slow link's 0.3 s);
+- a *speed cap* (the deployer's no-load speed, paper Fig. 10): when the measured rate stays flat for a
+  few periods while the model expects it to accelerate, the joint is capped at that speed; the filters
+  then predict with the capped acceleration, so w does not wind up explaining the acceleration the
+  actuator cannot give (``identify_rate_caps``; before it, ``mpc_robust`` overshot the goal at half the
+  no-load speed: 85 %).
 >>> import gymnasium as gym, reachboom_gym                                        # doctest: +SKIP
 >>> from policies.registry import make_policy
->>> policy = make_policy("mpc_robust", gym.make("ReachBoom-v0"))   # MPC + KF + offset-free
+>>> policy = make_policy("mpc_robust", gym.make("ReachBoom-v0"))   # MPC + filter bank + offset-free
 """
 
 from __future__ import annotations
@@ -166,8 +183,9 @@ class KalmanFilter:
         self.x: FloatArray = np.zeros(model.n)
         self.P: FloatArray = np.diag(s**2)
         self.initialized = False
-        #: log density of the latest update's innovation (0 before the first update)
+        #: log density and normalized square of the latest update's innovation (0 before the first)
         self.log_likelihood = 0.0
+        self.nis = 0.0
 
     def initialize(self, y: ArrayLike) -> FloatArray:
         """Start from measurement y (p,): measured states at y (least squares), the rest at 0."""
@@ -210,14 +228,17 @@ class KalmanFilter:
     def update(self, y: ArrayLike) -> FloatArray:
         """Measurement update with y (p,); returns the filtered state (n,). Joseph form for P.
 
-        Also sets :attr:`log_likelihood`, the log density of the innovation nu = y - C x_pred under
-        its predicted covariance S = C P C^T + R: -(nu^T S^-1 nu + log det S + p log 2 pi) / 2."""
+        Also sets :attr:`nis`, the normalized innovation squared nu^T S^-1 nu of the innovation
+        nu = y - C x_pred under its predicted covariance S = C P C^T + R (chi-square with p degrees of
+        freedom when the model is right), and :attr:`log_likelihood`, its log density
+        -(nu^T S^-1 nu + log det S + p log 2 pi) / 2."""
         yy = self._measurement(y)
         m = self.model
         s = m.C @ self.P @ m.C.T + m.R
         nu = yy - m.C @ self.x
         _, logdet = np.linalg.slogdet(s)
-        self.log_likelihood = -0.5 * float(nu @ np.linalg.solve(s, nu) + logdet + nu.size * np.log(2 * np.pi))
+        self.nis = float(nu @ np.linalg.solve(s, nu))
+        self.log_likelihood = -0.5 * (self.nis + float(logdet) + nu.size * float(np.log(2 * np.pi)))
         k = np.linalg.solve(s, m.C @ self.P).T
         self.x = self.x + k @ nu
         ikc = np.eye(m.n) - k @ m.C
@@ -242,6 +263,7 @@ class KalmanFilter:
         self.P = np.diag(self.initial_std**2)
         self.initialized = False
         self.log_likelihood = 0.0
+        self.nis = 0.0
 
     def indices(self, prefix: str) -> list[int]:
         """Indices of the states named ``prefix<i>`` for i = 0, 1, 2 (e.g. "q", "qd", "w")."""
@@ -263,8 +285,15 @@ class DelayBank:
     and the posterior probability of its delay is multiplied by its innovation likelihood
     (:attr:`KalmanFilter.log_likelihood`, Magill 1965; Maybeck, *Stochastic Models, Estimation and
     Control* vol. 2, ch. 10) and renormalized, with a floor ``floor`` so a delay once ruled out can
-    come back. The estimate is the most probable filter's (``best``); while every filter predicts
-    the same (no input yet) the first candidate wins the tie.
+    come back. The estimate is the most probable filter's (``best``); while every filter
+    predicts the same (no input yet) the first candidate wins the tie.
+
+    Measured on the robustness study's cells (reset seeds 0-9, ``mpc_robust``): the delay cells end
+    with the true delay in every episode (1, 2, 3); the other plants mostly with 0. Exceptions, which
+    cost no episode there: after a push the bank can settle on a wrong delay (push 0.03 N*s: 8 of 10
+    episodes end with 1-3; the impulse is a rate jump no candidate predicts, and near the goal the
+    small commands give little evidence to move back), and the prototype's boom hysteresis (level 1)
+    reads as one period of delay in 7 of 10 (its reversal lag is a delay of the measured length).
 
     :meth:`ahead` is the Smith-predictor step: the estimated state ``d`` periods from now, propagated
     with the commands already sent and not yet applied (u[k-d] .. u[k-1]); a command chosen now acts
@@ -274,6 +303,8 @@ class DelayBank:
         filter_factory: makes one fresh :class:`KalmanFilter` (the same model for every candidate).
         delays: candidate delays, control periods (distinct integers >= 0).
         floor: lower bound of each posterior probability (0 <= floor < 1 / len(delays)).
+        rate_cap_change: (3,) rate units, or None: no speed-cap identification (see
+            :meth:`_identify_caps`).
     """
 
     def __init__(
@@ -431,9 +462,10 @@ class DelayBank:
 #: the estimate lags a delayed plant (delay 2: 50 % success); with 2 u_max it is nearly the raw
 #: measurement again. Disturbance random walk 0.3 u_max per period: Coulomb friction flips sign with the
 #: joint rate and a slower estimate stick-slips around the goal (0.02-0.1 u_max: 50-60 % at friction
-#: 0.5, 0.3: 100 %, 1.0: 100 % but sensor noise 0.01 falls to 80 %). What it costs: integral action
-#: fights a 3-period delay, the boom's backlash-like hysteresis and a deploy-rate cap (the estimate
-#: winds up while the plant cannot follow); the study reports it (``mpc_kf``: the filter alone).
+#: 0.5, 0.3: 100 %, 1.0: 100 % but sensor noise 0.01 falls to 80 %). What it cost on a single
+#: undelayed filter: integral action fought a 3-period delay and a deploy-rate cap (the estimate wound
+#: up while the plant could not follow); the delay bank and the cap identification (``DelayBank``)
+#: remove both with this tuning unchanged (``mpc_robust``; ``mpc_kf`` is the plain filter alone).
 DEFAULT_SIGMA_Q = 0.01
 DEFAULT_SIGMA_QD = 0.1
 #: sigma_accel as a fraction of the actuator limit.
@@ -464,6 +496,17 @@ class EstimatingPolicy(BasePolicy):
             an infeasible initial state.
         w_bound: the compensated disturbance is clipped to +-w_bound * u_max (anti-windup; 1: the
             limits themselves).
+        delays: candidate actuation delays, control periods, of the :class:`DelayBank` (default: none).
+        predict_delay: hand the inner policy the state the most probable delay ahead (Smith
+            predictor); False: the filtered state now.
+        delay_floor: least posterior probability of a candidate delay.
+        identify_rate_caps: identify joint speed caps online (see :meth:`DelayBank._identify_caps`);
+            a plateau must contradict a rate change of :data:`RATE_CAP_CHANGE_FRACTION` * qd_max.
+        qd_max: joint speed limits (3,) rad/s, rad/s, m/s (needed with ``identify_rate_caps``).
+
+    ``last_info`` adds the estimate of environment 0: ``x_hat`` (the state handed to the inner policy,
+    (6,)), ``w_hat`` (3,), ``delay_hat`` (periods), ``delay_probabilities`` (len(delays),) and
+    ``rate_cap`` (3,), inf where no cap was identified.
     """
 
     def __init__(
@@ -546,7 +589,8 @@ class EstimatingPolicy(BasePolicy):
         """The wrapper with the accel-model filter of :func:`accel_disturbance_model` (see its args);
         ``sigma_accel=None`` is :data:`DEFAULT_ACCEL_RATE` * u_max, ``sigma_w=None``
         :data:`DEFAULT_DISTURBANCE_RATE` * u_max; the initial std of the disturbance states is ``w_prior``
-        * u_max. ``q_range``, ``w_bound``: as in the constructor."""
+        * u_max. ``q_range``, ``w_bound``, ``delays``, ``predict_delay``, ``delay_floor``,
+        ``identify_rate_caps``, ``qd_max``: as in the constructor."""
         um = np.asarray(u_max, dtype=float).reshape(-1)
         if um.shape != (3,) or not np.all(np.isfinite(um)) or np.any(um <= 0):
             raise ValueError(f"u_max must be 3 finite numbers > 0, got {u_max!r}")
@@ -564,7 +608,8 @@ class EstimatingPolicy(BasePolicy):
 
     @classmethod
     def from_env(cls, env: Any, inner: Any = None, **kwargs: Any) -> EstimatingPolicy:
-        """The accel-model wrapper around ``inner`` with the env's period, limits and joint range.
+        """The accel-model wrapper around ``inner`` with the env's period, limits, joint range and speed
+        limits (``qd_max``, used by ``identify_rate_caps``).
 
         Raises:
             ValueError: the env does not run the ``accel`` model (the filter's model) or no inner policy.

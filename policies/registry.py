@@ -26,8 +26,9 @@ _REGISTRY: dict[str, PolicyFactory] = {
     "mpc": MPCPolicy.from_env,
     "mpc_speed_limited": lambda env, **kw: MPCPolicy.from_env(env, speed_limits=True, **kw),
     "mpc_offset_free": lambda env, **kw: MPCPolicy.from_env(env, disturbance_gain=0.3, **kw),
-    # SCP-MPC planning from a Kalman filter's estimate, offset-free (input disturbance estimated and
-    # compensated; policies.estimation)
+    # SCP-MPC planning from a Kalman filter bank's estimate (policies.estimation.DelayBank): actuation
+    # delay 0-3 periods identified online (MMAE) and predicted through (Smith predictor), joint speed
+    # caps identified online, offset-free (input disturbance estimated and compensated)
     "mpc_robust": lambda env, **kw: EstimatingPolicy.from_env(
         env, MPCPolicy.from_env(env, **kw), delays=ROBUST_DELAYS, identify_rate_caps=True
     ),

@@ -48,8 +48,9 @@ from reachboom_gym.config import split_observation
 from reachboom_gym.plotting import save_figure
 
 #: The default study's policies: open-loop SCP, SCP-MPC (plain, with the joint-speed limits, with the
-#: velocity-innovation offset-free option, behind the Kalman filter alone and behind the filter with
-#: the estimated disturbance compensated: ``mpc_robust``), PD (the paper's, unsaturated) and PD
+#: velocity-innovation offset-free option, behind the Kalman filter alone, and ``mpc_robust``: behind
+#: the delay-identifying filter bank with speed-cap identification and the estimated disturbance
+#: compensated, see :data:`MPC_NOTES`), PD (the paper's, unsaturated) and PD
 #: saturated at the actuator limits, and the shipped learned policies (the MPC distilled into a network,
 #: and PPO).
 DEFAULT_POLICIES = (
