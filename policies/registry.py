@@ -16,7 +16,10 @@ from policies.pd import PDPolicy
 PolicyFactory = Callable[..., Any]
 
 #: Candidate actuation delays (control periods) of ``mpc_robust``'s filter bank (policies.estimation.
-#: DelayBank): none, the hardware bus's one period, and up to a slow relayed link's 0.3 s.
+#: DelayBank): none, the hardware bus's one period, and up to a slow relayed link's 0.3 s (the study's
+#: envelope). Measured on reset seeds 0-9: candidates 0-8 would also cover the stress grid's 0.5 and
+#: 0.8 s (10/10 each, against 0-1/10 with 0-3), but friction 0.5 then falls from 10/10 to 7/10 (a
+#: joint held by stiction reads as a long delay), so the bank stays at the envelope's delays.
 ROBUST_DELAYS = (0, 1, 2, 3)
 
 _REGISTRY: dict[str, PolicyFactory] = {
