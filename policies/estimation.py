@@ -26,13 +26,32 @@ from the estimated state is the offset-free plan, and its steady-state target in
 (reached without an offset while |w_hat| stays inside the limits; the limits are enforced by the clip).
 It reads only the observation and the actions it returns; model, period and limits are passed in.
 
+Two plant facts a disturbance state cannot absorb are identified online by :class:`DelayBank` (the
+wrapper's filter is always a bank; with one candidate delay and no cap identification it is the plain
+filter above):
+
+- an *actuation delay* of d periods (the plant applies u[k-d]): integral action on an undelayed model
+  fights it (the estimate chases the lag and the closed loop oscillates; ``mpc_robust`` before the bank:
+  15 % success at 0.3 s). The bank runs one filter per candidate d with the delayed-input model
+  (predicting with the buffered command u[k-1-d]), weighs them by innovation likelihood (MMAE), and the
+  wrapper hands the inner policy the most probable filter's state propagated d periods ahead with the
+  commands already sent (a Smith predictor), the state its next command acts on. ``delays`` are the
+  candidates (the wrapper's default: 0 only; ``mpc_robust``: 0-3 periods, from none through the bus's
+  one period to a slow link's 0.3 s);
+- a *speed cap* (the deployer's no-load speed, paper Fig. 10): when the measured rate stays flat for a
+  few periods while the model expects it to accelerate, the joint is capped at that speed; the filters
+  then predict with the capped acceleration, so w does not wind up explaining the acceleration the
+  actuator cannot give (``identify_rate_caps``; before it, ``mpc_robust`` overshot the goal at half the
+  no-load speed: 85 %).
 >>> import gymnasium as gym, reachboom_gym                                        # doctest: +SKIP
 >>> from policies.registry import make_policy
->>> policy = make_policy("mpc_robust", gym.make("ReachBoom-v0"))   # MPC + KF + offset-free
+>>> policy = make_policy("mpc_robust", gym.make("ReachBoom-v0"))   # MPC + filter bank + offset-free
 """
 
 from __future__ import annotations
 
+from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -164,6 +183,9 @@ class KalmanFilter:
         self.x: FloatArray = np.zeros(model.n)
         self.P: FloatArray = np.diag(s**2)
         self.initialized = False
+        #: log density and normalized square of the latest update's innovation (0 before the first)
+        self.log_likelihood = 0.0
+        self.nis = 0.0
 
     def initialize(self, y: ArrayLike) -> FloatArray:
         """Start from measurement y (p,): measured states at y (least squares), the rest at 0."""
@@ -204,12 +226,21 @@ class KalmanFilter:
         return self.x.copy()
 
     def update(self, y: ArrayLike) -> FloatArray:
-        """Measurement update with y (p,); returns the filtered state (n,). Joseph form for P."""
+        """Measurement update with y (p,); returns the filtered state (n,). Joseph form for P.
+
+        Also sets :attr:`nis`, the normalized innovation squared nu^T S^-1 nu of the innovation
+        nu = y - C x_pred under its predicted covariance S = C P C^T + R (chi-square with p degrees of
+        freedom when the model is right), and :attr:`log_likelihood`, its log density
+        -(nu^T S^-1 nu + log det S + p log 2 pi) / 2."""
         yy = self._measurement(y)
         m = self.model
         s = m.C @ self.P @ m.C.T + m.R
+        nu = yy - m.C @ self.x
+        _, logdet = np.linalg.slogdet(s)
+        self.nis = float(nu @ np.linalg.solve(s, nu))
+        self.log_likelihood = -0.5 * (self.nis + float(logdet) + nu.size * float(np.log(2 * np.pi)))
         k = np.linalg.solve(s, m.C @ self.P).T
-        self.x = self.x + k @ (yy - m.C @ self.x)
+        self.x = self.x + k @ nu
         ikc = np.eye(m.n) - k @ m.C
         self.P = ikc @ self.P @ ikc.T + k @ m.R @ k.T
         return self.x.copy()
@@ -231,10 +262,196 @@ class KalmanFilter:
         self.x = np.zeros(self.model.n)
         self.P = np.diag(self.initial_std**2)
         self.initialized = False
+        self.log_likelihood = 0.0
+        self.nis = 0.0
 
     def indices(self, prefix: str) -> list[int]:
         """Indices of the states named ``prefix<i>`` for i = 0, 1, 2 (e.g. "q", "qd", "w")."""
         return [self.model.state_names.index(f"{prefix}{i}") for i in range(3)]
+
+
+#: Periods of a flat measured rate against the model's acceleration that identify a speed cap.
+_PLATEAU_PERIODS = 3
+
+
+class DelayBank:
+    """Multiple-model adaptive estimation (MMAE) of an unknown actuation delay: one filter per candidate.
+
+    The plant may apply each command d control periods late (a bus or link latency; d unknown, but
+    one of ``delays``). Filter j assumes delay d_j: its time update uses the input the plant received
+    over the last period, u[k-1-d_j], from the buffer of the commands sent (the standard delayed-input
+    model: with the inputs known, augmenting the state with the d buffered inputs adds no uncertainty,
+    so the buffer replaces the augmentation). Each period every filter is updated with the measurement
+    and the posterior probability of its delay is multiplied by its innovation likelihood
+    (:attr:`KalmanFilter.log_likelihood`, Magill 1965; Maybeck, *Stochastic Models, Estimation and
+    Control* vol. 2, ch. 10) and renormalized, with a floor ``floor`` so a delay once ruled out can
+    come back. The estimate is the most probable filter's (``best``); while every filter
+    predicts the same (no input yet) the first candidate wins the tie.
+
+    Measured on the robustness study's cells (reset seeds 0-9, ``mpc_robust``): the delay cells end
+    with the true delay in every episode (1, 2, 3); the other plants mostly with 0. Exceptions, which
+    cost no episode there: after a push the bank can settle on a wrong delay (push 0.03 N*s: 8 of 10
+    episodes end with 1-3; the impulse is a rate jump no candidate predicts, and near the goal the
+    small commands give little evidence to move back), and the prototype's boom hysteresis (level 1)
+    reads as one period of delay in 7 of 10 (its reversal lag is a delay of the measured length).
+
+    :meth:`ahead` is the Smith-predictor step: the estimated state ``d`` periods from now, propagated
+    with the commands already sent and not yet applied (u[k-d] .. u[k-1]); a command chosen now acts
+    on that state.
+
+    Args:
+        filter_factory: makes one fresh :class:`KalmanFilter` (the same model for every candidate).
+        delays: candidate delays, control periods (distinct integers >= 0).
+        floor: lower bound of each posterior probability (0 <= floor < 1 / len(delays)).
+        rate_cap_change: (3,) rate units, or None: no speed-cap identification (see
+            :meth:`_identify_caps`).
+    """
+
+    def __init__(
+        self,
+        filter_factory: Any,
+        delays: Sequence[int] = (0,),
+        floor: float = 1e-3,
+        rate_cap_change: ArrayLike | None = None,
+    ) -> None:
+        ds = tuple(int(d) for d in delays)
+        if not ds or any(d != v or d < 0 for d, v in zip(ds, delays, strict=True)) or len(set(ds)) != len(ds):
+            raise ValueError(f"delays must be distinct integers >= 0 (control periods), got {delays!r}")
+        if not (np.isfinite(floor) and 0.0 <= floor < 1.0 / len(ds)):
+            raise ValueError(f"floor must be in [0, 1/{len(ds)}), got {floor!r}")
+        self.delays = ds
+        self.floor = float(floor)
+        self.filters: list[KalmanFilter] = [filter_factory() for _ in ds]
+        self.probabilities: FloatArray = np.full(len(ds), 1.0 / len(ds))
+        m = self.filters[0].model.B.shape[1]
+        self._zero = np.zeros(m)
+        #: commands sent, most recent first (u[k-1], u[k-2], ...)
+        self.sent: deque[FloatArray] = deque(maxlen=max(ds) + 1)
+        kf = self.filters[0]
+        names = kf.model.state_names
+        self._iqd = kf.indices("qd")
+        self._iw = kf.indices("w") if all(f"w{i}" in names for i in range(3)) else None
+        self.dt = float(kf.model.A[kf.indices("q")[0], self._iqd[0]])
+        if rate_cap_change is None:
+            self.rate_cap_change = None
+        else:
+            self.rate_cap_change = _positive_triple("rate_cap_change", rate_cap_change)
+        #: identified joint speed caps (3,), inf where none was seen (see :meth:`_identify_caps`)
+        self.rate_cap: FloatArray = np.full(3, np.inf)
+        self._plateau = np.zeros(3, dtype=int)
+        self._expected = np.zeros(3)
+        self._v_last: FloatArray | None = None
+        #: each filter's disturbance estimate (len(delays), 3) after the last few updates, newest last
+        self._w_history: deque[FloatArray] = deque(maxlen=_PLATEAU_PERIODS)
+
+    @property
+    def best(self) -> int:
+        """Index of the most probable candidate."""
+        return int(np.argmax(self.probabilities))
+
+    @property
+    def delay(self) -> int:
+        """The most probable delay, control periods."""
+        return self.delays[self.best]
+
+    @property
+    def initialized(self) -> bool:
+        """True once the first measurement was taken."""
+        return self.filters[0].initialized
+
+    @property
+    def x(self) -> FloatArray:
+        """The most probable filter's state (n,) (a view: projecting it changes that filter)."""
+        return self.filters[self.best].x
+
+    def _received(self, periods_ago: int) -> FloatArray:
+        """The command sent ``periods_ago + 1`` periods ago (zeros before the first)."""
+        return self.sent[periods_ago] if periods_ago < len(self.sent) else self._zero
+
+    def _capped(self, z: FloatArray, u: FloatArray) -> FloatArray:
+        """The input u (3,) as the plant applies it from state z under the identified speed caps: the
+        model acceleration u + w clipped so that |qd| ends the period at most at the cap (the
+        deployer's no-load speed law of the plant, ``DeployRateBackend``)."""
+        if not np.any(np.isfinite(self.rate_cap)):
+            return u
+        w = np.zeros(3) if self._iw is None else z[self._iw]
+        v, cap = z[self._iqd], self.rate_cap
+        a = np.clip(u + w, (-cap - v) / self.dt, (cap - v) / self.dt)
+        return np.where(np.isfinite(cap), a - w, u)
+
+    def _identify_caps(self, y: FloatArray) -> None:
+        """Speed-cap identification from the measured rates y[3:] (conditioned integration).
+
+        A joint is on a speed cap when, for 3 periods in a row (``_PLATEAU_PERIODS``), the acceleration
+        the best filter's model expected (its input plus its disturbance estimate) pushed the way the
+        joint moves while the measured rate changed by less than a tenth of what that acceleration
+        would have added, and together those periods should have changed the rate by at least
+        ``rate_cap_change`` (a coarse rate reading, e.g. a quantized encoder's, stays flat while a weak
+        acceleration builds up less than one step: that does not qualify). Noise (a rate that jitters)
+        and stiction (a joint at rest) do not qualify; a joint slowed by friction does not either once
+        its disturbance estimate has absorbed the friction (the model then expects no acceleration).
+        The cap is the plateau speed; from then on the filters predict with :meth:`_capped`, so the
+        disturbance estimate does not wind up explaining a speed the actuator cannot exceed, and what
+        the plateau's periods wound into it is undone (each filter's w of that joint goes back to its
+        value before the plateau)."""
+        v = y[3:]
+        if self.rate_cap_change is None or self._v_last is None or not self.sent:
+            self._v_last = v.copy()
+            return
+        kf = self.filters[self.best]
+        a = self._capped(kf.x, self._received(self.delay)) + (0.0 if self._iw is None else kf.x[self._iw])
+        dv = v - self._v_last
+        pushing = (np.sign(a) == np.sign(v)) & (v != 0)
+        flat = np.abs(dv) <= 0.1 * np.abs(a) * self.dt
+        on = pushing & flat
+        self._plateau = np.where(on, self._plateau + 1, 0)
+        self._expected = np.where(on, self._expected + np.abs(a) * self.dt, 0.0)
+        hit = (self._plateau >= _PLATEAU_PERIODS) & (self._expected >= self.rate_cap_change)
+        hit &= ~np.isfinite(self.rate_cap)
+        self.rate_cap = np.where(hit, np.abs(v), self.rate_cap)
+        self._v_last = v.copy()
+        if np.any(hit) and self._iw is not None and len(self._w_history) == _PLATEAU_PERIODS:
+            # the plateau's periods were the cap's doing: undo what they wound into w
+            before = self._w_history[0]
+            for j, f in enumerate(self.filters):
+                iw = np.asarray(self._iw)[hit]
+                f.x[iw] = before[j, hit]
+
+    def step(self, y: ArrayLike) -> FloatArray:
+        """Update every filter with measurement y (p,) and the posterior; returns the best state (n,)."""
+        first = not self.initialized
+        yy = np.asarray(y, dtype=float).reshape(-1)
+        if not first:
+            self._identify_caps(yy)
+        loglik = np.zeros(len(self.delays))
+        for j, (kf, d) in enumerate(zip(self.filters, self.delays, strict=True)):
+            kf.step(None if first else self._capped(kf.x, self._received(d)), yy)
+            loglik[j] = kf.log_likelihood
+        if self._iw is not None:
+            self._w_history.append(np.array([kf.x[self._iw] for kf in self.filters]))
+        if not first and len(self.delays) > 1:
+            logp = np.log(self.probabilities) + loglik
+            p = np.exp(logp - logp.max())
+            p /= p.sum()
+            p = np.maximum(p, self.floor)
+            self.probabilities = p / p.sum()
+        return self.x.copy()
+
+    def record(self, u: ArrayLike) -> None:
+        """Remember the command u (m,) sent after the latest :meth:`step`."""
+        self.sent.appendleft(np.asarray(u, dtype=float).reshape(-1).copy())
+
+    def ahead(self, z: ArrayLike | None = None, periods: int | None = None) -> FloatArray:
+        """The state ``periods`` (None: the best delay) ahead of z (None: the best estimate), (n,).
+
+        z_{i+1} = A z_i + B u for the commands u[k-periods] .. u[k-1] that the plant applies next.
+        """
+        d = self.delay if periods is None else int(periods)
+        out = np.array(self.x if z is None else z, dtype=float)
+        m = self.filters[0].model
+        for i in range(d - 1, -1, -1):
+            out = m.A @ out + m.B @ self._capped(out, self._received(i))
+        return out
 
 
 #: Default tuning of the accel-model filter (``EstimatingPolicy.for_accel``), chosen on reset seeds 0-9
@@ -245,15 +462,23 @@ class KalmanFilter:
 #: the estimate lags a delayed plant (delay 2: 50 % success); with 2 u_max it is nearly the raw
 #: measurement again. Disturbance random walk 0.3 u_max per period: Coulomb friction flips sign with the
 #: joint rate and a slower estimate stick-slips around the goal (0.02-0.1 u_max: 50-60 % at friction
-#: 0.5, 0.3: 100 %, 1.0: 100 % but sensor noise 0.01 falls to 80 %). What it costs: integral action
-#: fights a 3-period delay, the boom's backlash-like hysteresis and a deploy-rate cap (the estimate
-#: winds up while the plant cannot follow); the study reports it (``mpc_kf``: the filter alone).
+#: 0.5, 0.3: 100 %, 1.0: 100 % but sensor noise 0.01 falls to 80 %). What it cost on a single
+#: undelayed filter: integral action fought a 3-period delay and a deploy-rate cap (the estimate wound
+#: up while the plant could not follow); the delay bank and the cap identification (``DelayBank``)
+#: remove both with this tuning unchanged (``mpc_robust``; ``mpc_kf`` is the plain filter alone).
 DEFAULT_SIGMA_Q = 0.01
 DEFAULT_SIGMA_QD = 0.1
 #: sigma_accel as a fraction of the actuator limit.
 DEFAULT_ACCEL_RATE = 0.5
 #: sigma_w as a fraction of the actuator limit (per control period).
 DEFAULT_DISTURBANCE_RATE = 0.3
+#: Speed-cap identification (``DelayBank``): the least rate change, as a fraction of the joint speed
+#: limit, that the model expected over the plateau's periods while the measured rate stayed flat. 0.1
+#: qd_max: 0.017 m/s on the boom (6 steps of a 1024-tick encoder's rate reading, 0.0026 m/s); on a
+#: gimbal 0.1 rad/s, more than its acceleration limit builds up in 3 periods (0.0225 rad/s, below one
+#: step of the XL430's own rate reading, 0.024 rad/s), so a gimbal plateau cannot be told from the
+#: reading's resolution and is never declared a cap.
+RATE_CAP_CHANGE_FRACTION = 0.1
 
 
 class EstimatingPolicy(BasePolicy):
@@ -271,6 +496,17 @@ class EstimatingPolicy(BasePolicy):
             an infeasible initial state.
         w_bound: the compensated disturbance is clipped to +-w_bound * u_max (anti-windup; 1: the
             limits themselves).
+        delays: candidate actuation delays, control periods, of the :class:`DelayBank` (default: none).
+        predict_delay: hand the inner policy the state the most probable delay ahead (Smith
+            predictor); False: the filtered state now.
+        delay_floor: least posterior probability of a candidate delay.
+        identify_rate_caps: identify joint speed caps online (see :meth:`DelayBank._identify_caps`);
+            a plateau must contradict a rate change of :data:`RATE_CAP_CHANGE_FRACTION` * qd_max.
+        qd_max: joint speed limits (3,) rad/s, rad/s, m/s (needed with ``identify_rate_caps``).
+
+    ``last_info`` adds the estimate of environment 0: ``x_hat`` (the state handed to the inner policy,
+    (6,)), ``w_hat`` (3,), ``delay_hat`` (periods), ``delay_probabilities`` (len(delays),) and
+    ``rate_cap`` (3,), inf where no cap was identified.
     """
 
     def __init__(
@@ -281,8 +517,22 @@ class EstimatingPolicy(BasePolicy):
         compensate: bool = True,
         q_range: tuple[ArrayLike, ArrayLike] | None = None,
         w_bound: float = 1.0,
+        delays: Sequence[int] = (0,),
+        predict_delay: bool = True,
+        delay_floor: float = 1e-3,
+        identify_rate_caps: bool = False,
+        qd_max: ArrayLike | None = None,
     ) -> None:
         super().__init__(u_max, clip=True)
+        self.rate_cap_change: FloatArray | None = None
+        if identify_rate_caps:
+            if qd_max is None:
+                raise ValueError("identify_rate_caps needs qd_max (the joint speed limits, 3 numbers > 0)")
+            self.rate_cap_change = RATE_CAP_CHANGE_FRACTION * _positive_triple("qd_max", qd_max)
+        DelayBank(filter_factory, delays, delay_floor, self.rate_cap_change)  # validates the arguments
+        self.delays = tuple(int(d) for d in delays)
+        self.delay_floor = float(delay_floor)
+        self.predict_delay = bool(predict_delay)
         if not (np.isfinite(w_bound) and 0.0 < w_bound <= 1.0):
             raise ValueError(f"w_bound must be in (0, 1] (a fraction of u_max), got {w_bound!r}")
         self.w_bound = float(w_bound)
@@ -309,8 +559,7 @@ class EstimatingPolicy(BasePolicy):
         self.inner = inner
         self.filter_factory = filter_factory
         self.compensate = bool(compensate)
-        self._filters: dict[int, KalmanFilter] = {}
-        self._last_u: dict[int, FloatArray] = {}
+        self._filters: dict[int, DelayBank] = {}
         self._starts: set[int] = set()
         self.last_estimate: dict[int, FloatArray] = {}
         self._info: dict[str, Any] = {}
@@ -331,11 +580,17 @@ class EstimatingPolicy(BasePolicy):
         q_range: tuple[ArrayLike, ArrayLike] | None = None,
         w_bound: float = 1.0,
         w_prior: float = 1.0,
+        delays: Sequence[int] = (0,),
+        predict_delay: bool = True,
+        delay_floor: float = 1e-3,
+        identify_rate_caps: bool = False,
+        qd_max: ArrayLike | None = None,
     ) -> EstimatingPolicy:
         """The wrapper with the accel-model filter of :func:`accel_disturbance_model` (see its args);
         ``sigma_accel=None`` is :data:`DEFAULT_ACCEL_RATE` * u_max, ``sigma_w=None``
         :data:`DEFAULT_DISTURBANCE_RATE` * u_max; the initial std of the disturbance states is ``w_prior``
-        * u_max. ``q_range``, ``w_bound``: as in the constructor."""
+        * u_max. ``q_range``, ``w_bound``, ``delays``, ``predict_delay``, ``delay_floor``,
+        ``identify_rate_caps``, ``qd_max``: as in the constructor."""
         um = np.asarray(u_max, dtype=float).reshape(-1)
         if um.shape != (3,) or not np.all(np.isfinite(um)) or np.any(um <= 0):
             raise ValueError(f"u_max must be 3 finite numbers > 0, got {u_max!r}")
@@ -346,11 +601,15 @@ class EstimatingPolicy(BasePolicy):
         std = np.ones(model.n)
         for i in range(3):
             std[k * i + 2] = w_prior * um[i]
-        return cls(inner, lambda: KalmanFilter(model, std), u_max, compensate, q_range, w_bound)
+        return cls(
+            inner, lambda: KalmanFilter(model, std), u_max, compensate, q_range, w_bound, delays,
+            predict_delay, delay_floor, identify_rate_caps, qd_max,
+        )  # fmt: skip
 
     @classmethod
     def from_env(cls, env: Any, inner: Any = None, **kwargs: Any) -> EstimatingPolicy:
-        """The accel-model wrapper around ``inner`` with the env's period, limits and joint range.
+        """The accel-model wrapper around ``inner`` with the env's period, limits, joint range and speed
+        limits (``qd_max``, used by ``identify_rate_caps``).
 
         Raises:
             ValueError: the env does not run the ``accel`` model (the filter's model) or no inner policy.
@@ -361,6 +620,7 @@ class EstimatingPolicy(BasePolicy):
         if inner is None:
             raise ValueError("give the inner policy")
         kwargs.setdefault("q_range", (cfg.params.q_min, cfg.params.q_max))
+        kwargs.setdefault("qd_max", cfg.params.qd_max)
         return cls.for_accel(inner, cfg.dt, cfg.u_max_array, **kwargs)
 
     @property
@@ -371,18 +631,22 @@ class EstimatingPolicy(BasePolicy):
     def _predict(self, obs: FloatArray) -> FloatArray:
         filtered = np.array(obs, dtype=float, copy=True)
         for i in range(obs.shape[0]):
-            kf = self._filters.get(i)
-            if kf is None:
-                kf = self._filters[i] = self.filter_factory()
+            bank = self._filters.get(i)
+            if bank is None:
+                bank = self._filters[i] = DelayBank(
+                    self.filter_factory, self.delays, self.delay_floor, self.rate_cap_change
+                )
                 self._starts.add(i)
-            y = np.concatenate((obs[i, _Q], obs[i, _QD]))
-            kf.step(self._last_u.get(i), y)
-            self._project(kf)
-            z = kf.x.copy()
-            filtered[i, _Q] = z[self.iq]
-            filtered[i, _QD] = z[self.iqd]
-            filtered[i, _PEE] = forward_kinematics(z[self.iq])
+            bank.step(np.concatenate((obs[i, _Q], obs[i, _QD])))
+            for kf in bank.filters:
+                self._project(kf.x)
+            z = bank.x.copy()
             self.last_estimate[i] = z
+            # Smith predictor: plan from the state the next command will act on
+            zp = self._project(bank.ahead(z)) if self.predict_delay and bank.delay > 0 else z
+            filtered[i, _Q] = zp[self.iq]
+            filtered[i, _QD] = zp[self.iqd]
+            filtered[i, _PEE] = forward_kinematics(zp[self.iq])
         starts = np.array([i in self._starts for i in range(obs.shape[0])])
         self._starts.clear()
         u, _ = self.inner.predict(filtered, episode_start=starts, deterministic=True)
@@ -395,26 +659,33 @@ class EstimatingPolicy(BasePolicy):
             u = u - w
         u = np.clip(u, -self.u_max, self.u_max)
         for i in range(obs.shape[0]):
-            self._last_u[i] = u[i].copy()
-        self._info = {"x_hat": filtered[0, :6].copy(), "w_hat": w[0].copy()}
+            self._filters[i].record(u[i])
+        b0 = self._filters[0]
+        self._info = {
+            "x_hat": filtered[0, :6].copy(),
+            "w_hat": w[0].copy(),
+            "delay_hat": b0.delay,
+            "delay_probabilities": b0.probabilities.copy(),
+            "rate_cap": b0.rate_cap.copy(),
+        }
         return u
 
-    def _project(self, kf: KalmanFilter) -> None:
-        """Clip the estimated q into the joint range; at a stop, drop a rate pointing out of it."""
-        q, qd = kf.x[self.iq], kf.x[self.iqd]
+    def _project(self, z: FloatArray) -> FloatArray:
+        """Clip the estimated q of state z (in place) into the joint range; at a stop, drop a rate
+        pointing out of it. Returns z."""
+        q, qd = z[self.iq], z[self.iqd]
         qc = np.clip(q, self.q_lo, self.q_hi)
         out = ((qc <= self.q_lo) & (qd < 0)) | ((qc >= self.q_hi) & (qd > 0))
-        kf.x[self.iq] = qc
-        kf.x[self.iqd] = np.where(out, 0.0, qd)
+        z[self.iq] = qc
+        z[self.iqd] = np.where(out, 0.0, qd)
+        return z
 
     def _reset_index(self, index: int) -> None:
         self._filters.pop(index, None)
-        self._last_u.pop(index, None)
         self.last_estimate.pop(index, None)
 
     def _reset_all(self) -> None:
         self._filters.clear()
-        self._last_u.clear()
         self.last_estimate.clear()
         self._starts.clear()
         self._info = {}

@@ -15,6 +15,13 @@ from policies.pd import PDPolicy
 
 PolicyFactory = Callable[..., Any]
 
+#: Candidate actuation delays (control periods) of ``mpc_robust``'s filter bank (policies.estimation.
+#: DelayBank): none, the hardware bus's one period, and up to a slow relayed link's 0.3 s (the study's
+#: envelope). Measured on reset seeds 0-9: candidates 0-8 would also cover the stress grid's 0.5 and
+#: 0.8 s (10/10 each, against 0-1/10 with 0-3), but friction 0.5 then falls from 10/10 to 7/10 (a
+#: joint held by stiction reads as a long delay), so the bank stays at the envelope's delays.
+ROBUST_DELAYS = (0, 1, 2, 3)
+
 _REGISTRY: dict[str, PolicyFactory] = {
     "pd": PDPolicy.from_env,
     "pd_saturated": lambda env, **kw: PDPolicy.from_env(env, saturate=True, **kw),
@@ -22,14 +29,29 @@ _REGISTRY: dict[str, PolicyFactory] = {
     "mpc": MPCPolicy.from_env,
     "mpc_speed_limited": lambda env, **kw: MPCPolicy.from_env(env, speed_limits=True, **kw),
     "mpc_offset_free": lambda env, **kw: MPCPolicy.from_env(env, disturbance_gain=0.3, **kw),
-    # SCP-MPC planning from a Kalman filter's estimate, offset-free (input disturbance estimated and
-    # compensated; policies.estimation)
-    "mpc_robust": lambda env, **kw: EstimatingPolicy.from_env(env, MPCPolicy.from_env(env, **kw)),
+    # SCP-MPC planning from a Kalman filter bank's estimate (policies.estimation.DelayBank): actuation
+    # delay 0-3 periods identified online (MMAE) and predicted through (Smith predictor), joint speed
+    # caps identified online, offset-free (input disturbance estimated and compensated)
+    "mpc_robust": lambda env, **kw: EstimatingPolicy.from_env(
+        env, MPCPolicy.from_env(env, **kw), delays=ROBUST_DELAYS, identify_rate_caps=True
+    ),
     # the same filter without the disturbance compensation (state estimation only)
     "mpc_kf": lambda env, **kw: EstimatingPolicy.from_env(
         env, MPCPolicy.from_env(env, **kw), compensate=False
     ),
 }
+
+
+#: Revision of a registered policy whose behaviour changed under the same name: the robustness study
+#: puts it in its cells' keys (``policies.robustness.StudyConfig.cells``), so a resumed study recomputes
+#: the changed policy's cells instead of reusing results of the old one. Bump it with every change
+#: of a policy's behaviour. mpc_robust 2: the delay bank and the speed-cap identification.
+POLICY_VERSIONS: dict[str, int] = {"mpc_robust": 2}
+
+
+def policy_version(name: str) -> int | None:
+    """The revision of policy ``name`` (:data:`POLICY_VERSIONS`), None for one never revised."""
+    return POLICY_VERSIONS.get(name)
 
 
 def register_policy(name: str, factory: PolicyFactory, overwrite: bool = False) -> None:
