@@ -241,6 +241,14 @@ class ScpConfig:
     feedback_q: tuple[float, ...] | None = None
     second_order: bool | None = None
     curvature_high: float = 1.1
+    extrapolation: int = 0
+    relinearize_gains: bool = False
+    backtracking: int = 0
+    model_scaling: bool = False
+    model_scale_min: float = 1e-2
+    second_order_correction: bool = False
+    soc_defect_tol: float = 0.0
+    extrapolation_ratio: float = 1.0
     limit_margin: float = 1e-6
     stop_when_exact: bool = True
 
@@ -460,9 +468,12 @@ class SCPPlanner:
         self.last_qp_solution: FloatArray | None = None
         self.last_trace: list[dict[str, float]] = []
         self._hess_scale = 1.0  # adaptive scale of the second-order term within one plan call
+        self._model_scale = 1.0  # adaptive scale of the whole model curvature (``model_scaling``)
         self._slack_weight = float(c.slack_weight or c.virtual_control_weight or 10.0)
         self._lam_s = self._slack_weight  # raised within a plan call if a limit stays violated
         self._vc_weight = float(c.virtual_control_weight or 10.0)
+        self._sub_cache: tuple[FloatArray, ...] | None = None  # the last subproblem's linearization
+        self._hess_cache: FloatArray | None = None
 
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> SCPPlanner:
@@ -591,6 +602,13 @@ class SCPPlanner:
         """
         c = self.config
         a, b = ab if ab is not None else self._linearize(xs, us)[:2]
+        gains = self._tvlqr_gains(a, b)
+        self._last_gains = gains
+        return self._closed_loop(xs, us, gains, x0)
+
+    def _tvlqr_gains(self, a: FloatArray, b: FloatArray) -> FloatArray:
+        """TV-LQR gains (N, 3, 6) of the feedback rollouts for A (N, 6, 6), B (N, 6, 3) (P, feedback_q, R)."""
+        c = self.config
         s = np.diag(self._p)
         r = np.diag(self._r)
         q_fb = np.diag(np.asarray(c.feedback_q if c.feedback_q is not None else c.Q, dtype=float))
@@ -600,6 +618,86 @@ class SCPPlanner:
             gains[k] = -np.linalg.solve(r + bs @ b[k], bs @ a[k])
             s = q_fb + a[k].T @ s @ (a[k] + b[k] @ gains[k])
             s = 0.5 * (s + s.T)
+        return gains
+
+    def _soc_wanted(self, xs: FloatArray, us: FloatArray, xn: FloatArray, un: FloatArray) -> bool:
+        """Whether the subproblem's solution is worth a second-order correction (see the config)."""
+        d = float(np.max(np.abs(self.dynamics_defect(xn, un))))
+        return d > self.config.soc_defect_tol
+
+    def _backtrack(
+        self,
+        old: tuple[FloatArray, FloatArray],
+        qp: tuple[FloatArray, FloatArray],
+        j_pen: float,
+        predicted: float,
+        x0: FloatArray,
+        x_goal: FloatArray,
+    ) -> tuple[FloatArray, FloatArray, float, float, float, float] | None:
+        """Backtracking along a rejected subproblem step (``backtracking``; Nocedal & Yuan 1998).
+
+        The reference moves alpha = 1/2, 1/4, ... of the way from the iterate ``old`` to the
+        subproblem's solution ``qp`` and is closed-loop rolled out with the step's TV-LQR gains (no new
+        subproblem). The first alpha whose merit decrease is at least ``rho1`` times alpha times the
+        model's predicted decrease (by convexity the model predicts at least that much for the shorter
+        step) is taken: states, inputs, merit, gap, alpha and that ratio; None if none qualifies.
+        """
+        c = self.config
+        xs, us = old
+        dx, du = qp[0] - xs, qp[1] - us
+        alpha = 1.0
+        for _ in range(c.backtracking):
+            alpha *= 0.5
+            xt = xs + alpha * dx
+            ut = np.clip(us + alpha * du, -self._ubound, self._ubound)
+            with np.errstate(all="ignore"):
+                xe, ue = self._closed_loop(xt, ut, self._last_gains, x0)
+            je = self._penalized_cost(xe, ue, x_goal)
+            ratio = (j_pen - je) / (alpha * predicted) if predicted > 0 else -np.inf
+            if np.isfinite(ratio) and ratio >= c.rho1:
+                return xe, ue, je, float(np.max(np.abs(xe - xt))), alpha, float(ratio)
+        return None
+
+    def _extrapolate(
+        self,
+        old: tuple[FloatArray, FloatArray],
+        qp: tuple[FloatArray, FloatArray],
+        taken: tuple[FloatArray, FloatArray, float, float],
+        x0: FloatArray,
+        x_goal: FloatArray,
+    ) -> tuple[FloatArray, FloatArray, float, float, float]:
+        """Extrapolation along an accepted subproblem step (``extrapolation``).
+
+        The step's reference moves from the iterate ``old`` (states (N+1, 6), inputs (N, 3)) to the
+        subproblem's solution ``qp``; ``taken`` is its closed-loop rollout (states, inputs, merit,
+        tracking gap). The reference is pushed further along the same direction, alpha = 2, 4, ...
+        (inputs clipped to the actuator bound), each closed-loop rolled out with the same TV-LQR gains,
+        while the merit keeps falling (at most ``extrapolation`` doublings). Returns the best rollout's
+        states, inputs, merit and gap, and its alpha (1: the step itself was best).
+        """
+        c = self.config
+        xs, us = old
+        dx, du = qp[0] - xs, qp[1] - us
+        best_x, best_u, best_j, best_gap = taken
+        best_alpha, alpha = 1.0, 1.0
+        for _ in range(c.extrapolation):
+            alpha *= 2.0
+            xt = xs + alpha * dx
+            ut = np.clip(us + alpha * du, -self._ubound, self._ubound)
+            with np.errstate(all="ignore"):
+                xe, ue = self._closed_loop(xt, ut, self._last_gains, x0)
+            je = self._penalized_cost(xe, ue, x_goal)
+            if not je < best_j:
+                break
+            best_x, best_u, best_j, best_alpha = xe, ue, je, alpha
+            best_gap = float(np.max(np.abs(xe - xt)))
+        return best_x, best_u, best_j, best_gap, best_alpha
+
+    def _closed_loop(
+        self, xs: FloatArray, us: FloatArray, gains: FloatArray, x0: FloatArray | None
+    ) -> tuple[FloatArray, FloatArray]:
+        """The clipped TV-feedback nonlinear rollout about (xs, us) with given gains (N, 3, 6)."""
+        c = self.config
         lo, hi = np.asarray(c.params.q_min), np.asarray(c.params.q_max)
         span = hi - lo  # diverged far outside the joint ranges: stop integrating (NaN from there on)
         return closed_loop_rollout(
@@ -613,7 +711,7 @@ class SCPPlanner:
         """With ``feedback_rollout``, the closed-loop rollout of a subproblem solution and its distance."""
         if not self.config.feedback_rollout:
             return xn, un, 0.0
-        xr, ur = self.feedback_rollout(xn, un, x0, self._last_ab)
+        xr, ur = self.feedback_rollout(xn, un, x0, None if self.config.relinearize_gains else self._last_ab)
         return xr, ur, float(np.max(np.abs(xr - xn)))
 
     def _check_rollout(
@@ -782,7 +880,9 @@ class SCPPlanner:
     def _reset_plan_state(self) -> None:
         """Per-call state of :meth:`plan`: trace, curvature scale, multipliers, back-off, slack weight."""
         self.last_trace = []
+        self._soc_count = 0
         self._hess_scale = 1.0
+        self._model_scale = 1.0
         if isinstance(self._qp, _BlockHessianQP):
             self._qp.last_y = None  # the previous plan's multipliers belong to another problem
         if self.config.soft_state_bounds:
@@ -835,9 +935,15 @@ class SCPPlanner:
         if c.second_order and step_tr < (1.0 - 1e-3) * radius:  # the model's own curvature limited the
             # step: fit the curvature scale to the ratio (over-curved -> ratio > 1)
             if ratio > c.curvature_high:
-                self._hess_scale *= 0.5
+                if c.model_scaling and self._hess_scale < c.model_scale_min:
+                    self._model_scale = max(0.5 * self._model_scale, c.model_scale_min)
+                else:
+                    self._hess_scale *= 0.5
             elif ratio < c.rho2:
-                self._hess_scale = min(1.0, 2.0 * self._hess_scale)
+                if self._model_scale < 1.0:
+                    self._model_scale = min(1.0, 2.0 * self._model_scale)
+                else:
+                    self._hess_scale = min(1.0, 2.0 * self._hess_scale)
         if ratio < c.rho1:
             return max(radius * c.trust_shrink, c.trust_radius_min)
         if ratio >= c.rho2:
@@ -933,20 +1039,31 @@ class SCPPlanner:
         us: FloatArray,
         radius: float,
         weight: float | None = None,
+        correction: FloatArray | None = None,
     ) -> tuple[str, FloatArray, FloatArray, float, float, float]:
         """Solve one convex subproblem about (xs, us): status, x (N+1, 6), u (N, 3), L, |v|_1, time.
 
         ``weight``: virtual-control / slack penalty of this solve (None: ``virtual_control_weight``).
+        ``correction``: (N, 6) added to the dynamics rows' affine term, everything else (linearization,
+        constraint rows, curvature blocks) as in the previous call about the same iterate: the
+        second-order correction subproblem (see ``second_order_correction``).
         """
         c = self.config
         lam = self._vc_weight if weight is None else float(weight)
         lam_s = self._lam_s if weight is None else float(weight)
-        a, b, cc = self._linearize(xs, us)
+        if correction is None or self._sub_cache is None:
+            a, b, cc = self._linearize(xs, us)
+            g, gx, gu = self._eval_constraints(xs, us)
+            if c.soft_state_bounds:
+                gb, gbx, gbu = self._soft_bound_rows(xs)
+                g, gx, gu = (np.concatenate((g, gb), 1), np.concatenate((gx, gbx), 1),
+                             np.concatenate((gu, gbu), 1))  # fmt: skip
+            self._sub_cache = (a, b, cc, g, gx, gu)
+            self._hess_cache = None
+        else:
+            a, b, cc, g, gx, gu = self._sub_cache
+            cc = cc + correction
         self._last_ab = (a, b)
-        g, gx, gu = self._eval_constraints(xs, us)
-        if c.soft_state_bounds:
-            gb, gbx, gbu = self._soft_bound_rows(xs)
-            g, gx, gu = np.concatenate((g, gb), 1), np.concatenate((gx, gbx), 1), np.concatenate((gu, gbu), 1)
         m = g.shape[1]
         ue = np.vstack((us, us[-1:]))
         rhs = -g + np.einsum("kmi,ki->km", gx, xs) + np.einsum("kmi,ki->km", gu, ue)
@@ -981,8 +1098,15 @@ class SCPPlanner:
                     h[qp.is_ :].reshape(c.N + 1, m)[:, m - 6 :] = c.margin_weight
             hd = self._hdiag.copy()
             hd[: qp.nx] = 2 * self._wcur.ravel()
+            sig = self._model_scale
+            if sig < 1.0:  # the cost's curvature scaled by sig, its gradient at the iterate kept exact
+                h[: qp.nx] += (1.0 - sig) * hd[: qp.nx] * (xs - x_goal).ravel()
+                h[qp.iu : qp.iu + qp.nu] += (1.0 - sig) * hd[qp.iu : qp.iu + qp.nu] * us.ravel()
+                hd[: qp.iu + qp.nu] *= sig
             if isinstance(qp, _BlockHessianQP):
-                hess = self._hess_scale * self._lagrangian_hessian(xs, us, a, x_goal)
+                if correction is None or self._hess_cache is None:
+                    self._hess_cache = self._hess_scale * self._lagrangian_hessian(xs, us, a, x_goal)
+                hess = sig * self._hess_cache
                 zbar = np.concatenate((xs[:-1] - x_goal, us), axis=1)  # (N, 9), QP coordinates
                 hz = np.einsum("kij,kj->ki", hess, zbar)
                 h[: qp.nx - 6] -= hz[:, :6].ravel()
@@ -1013,6 +1137,9 @@ class SCPPlanner:
         if c.solver not in ("cvxpy", "cvxpy_rebuild") and hess is not None:
             dz = np.concatenate((xn[:-1] - xs[:-1], un - us), axis=1)
             lin += 0.5 * float(np.einsum("ki,kij,kj->", dz, hess, dz))  # the model's curvature term
+        if c.solver not in ("cvxpy", "cvxpy_rebuild") and self._model_scale < 1.0:
+            dx, du = xn - xs, un - us
+            lin -= (1.0 - self._model_scale) * (np.sum(self._wcur * dx**2) + np.sum(self._r * du**2))
         return st, xn, un, lin, vn, t
 
     def _plan_args(
@@ -1147,6 +1274,15 @@ class SCPPlanner:
                 message = f"subproblem {it} {st} (trust radius {radius:g})"
                 break
             step_tr = self._trust_step(xs, us, xn, un)
+            if adaptive and c.second_order_correction and self._soc_wanted(xs, us, xn, un):
+                st2, xn2, un2, _, vn2, t2 = self.solve_subproblem(
+                    x0, x_goal, xs, us, radius, correction=-self.dynamics_defect(xn, un)
+                )
+                qp_times.append(t2)
+                self._soc_count += 1
+                if st2 == "solved":
+                    xn, un, vn = xn2, un2, vn2
+            xq, uq = xn, un
             xn, un, gap = self._feasible_candidate(xn, un, x0)
             step = max(float(np.max(np.abs(xn - xs))), float(np.max(np.abs(un - us))))
             j_new = self._cost(xn, un, x_goal)
@@ -1159,11 +1295,29 @@ class SCPPlanner:
                      "predicted": predicted, "actual": j_pen - j_pen_new, "v": vn, "step": step, "gap": gap}
                 )  # fmt: skip
                 radius = self._next_radius(ratio, radius, step_tr)
+                if ratio < c.rho0 and c.backtracking and c.feedback_rollout:
+                    bt = self._backtrack((xs, us), (xq, uq), j_pen, predicted, x0, x_goal)
+                    if bt is not None:  # a shorter step along the same direction: accepted
+                        xn, un, j_pen_new, gap, alpha, ratio = bt
+                        radius = max(alpha * step_tr, c.trust_radius_min)
+                        j_new = self._cost(xn, un, x_goal)
+                        step = max(float(np.max(np.abs(xn - xs))), float(np.max(np.abs(un - us))))
+                        self.last_trace[-1].update(j=j_new, j_pen=j_pen_new, actual=j_pen - j_pen_new,
+                                                   alpha=alpha, ratio=ratio)  # fmt: skip
                 if ratio < c.rho0:  # rejected
                     if radius < c.trust_radius_min:
                         status, message = "failed", f"trust region collapsed below {c.trust_radius_min:g}"
                         break
                     continue
+                if c.extrapolation and ratio >= c.extrapolation_ratio and c.feedback_rollout:
+                    xn, un, j_pen_new, gap, alpha = self._extrapolate(
+                        (xs, us), (xq, uq), (xn, un, j_pen_new, gap), x0, x_goal
+                    )
+                    self.last_trace[-1]["alpha"] = alpha
+                    if alpha > 1.0:
+                        j_new = self._cost(xn, un, x_goal)
+                        step = max(float(np.max(np.abs(xn - xs))), float(np.max(np.abs(un - us))))
+                        self.last_trace[-1].update(j=j_new, j_pen=j_pen_new, actual=j_pen - j_pen_new)
                 j_pen = j_pen_new
                 gap_acc = gap
             xs, us, vnorm = xn, un, vn
