@@ -245,6 +245,8 @@ class ScpConfig:
     relinearize_gains: bool = False
     backtracking: int = 0
     model_scaling: bool = False
+    curvature_projection: str = "lagrangian"
+    curvature_floor: float = 0.0
     model_scale_min: float = 1e-2
     second_order_correction: bool = False
     soc_defect_tol: float = 0.0
@@ -843,6 +845,15 @@ class SCPPlanner:
         gp = np.einsum("kr,kjrc->kjc", lam[1:], jp)  # (N, 9, 9)
         hess = (gp - g0[:, None, :]) / eps[:, :, None]
         hess = 0.5 * (hess + np.swapaxes(hess, 1, 2))
+        if c.curvature_projection == "stage":  # project cost block + curvature, keep the cost's part
+            d = np.concatenate((2.0 * self._wcur[:-1], np.broadcast_to(2.0 * self._r, (n, 3))), axis=1)
+            idx9 = np.arange(9)
+            hess[:, idx9, idx9] += d
+            ev, vec = np.linalg.eigh(hess)
+            out = np.einsum("kij,kj,klj->kil", vec, np.maximum(ev, c.curvature_floor * d.max(1, keepdims=True)),
+                            vec)  # fmt: skip
+            out[:, idx9, idx9] -= d
+            return out
         ev, vec = np.linalg.eigh(hess)
         return np.einsum("kij,kj,klj->kil", vec, np.maximum(ev, 0.0), vec)
 
