@@ -246,6 +246,8 @@ class ScpConfig:
     backtracking: int = 0
     model_scaling: bool = False
     curvature_projection: str = "lagrangian"
+    trust_memory: bool = False
+    trust_memory_fraction: float = 0.75
     curvature_floor: float = 0.0
     model_scale_min: float = 1e-2
     second_order_correction: bool = False
@@ -894,6 +896,7 @@ class SCPPlanner:
         self._soc_count = 0
         self._hess_scale = 1.0
         self._model_scale = 1.0
+        self._r_fail = np.inf
         if isinstance(self._qp, _BlockHessianQP):
             self._qp.last_y = None  # the previous plan's multipliers belong to another problem
         if self.config.soft_state_bounds:
@@ -942,6 +945,7 @@ class SCPPlanner:
         c = self.config
         if ratio < c.rho0:  # reject: shrink below the step taken (a radius the step did not reach would
             # return the same step again); below trust_radius_min means collapse
+            self._r_fail = min(radius, step_tr)
             return max(min(radius, step_tr) * c.trust_shrink, c.trust_radius_min * 0.999)
         if c.second_order and step_tr < (1.0 - 1e-3) * radius:  # the model's own curvature limited the
             # step: fit the curvature scale to the ratio (over-curved -> ratio > 1)
@@ -958,7 +962,11 @@ class SCPPlanner:
         if ratio < c.rho1:
             return max(radius * c.trust_shrink, c.trust_radius_min)
         if ratio >= c.rho2:
-            return min(radius * c.trust_grow, c.trust_radius_max)
+            grown = radius * c.trust_grow
+            if c.trust_memory:  # not straight back to a radius whose step was just rejected
+                grown = min(grown, max(radius, c.trust_memory_fraction * self._r_fail))
+                self._r_fail *= c.trust_grow
+            return min(grown, c.trust_radius_max)
         return radius
 
     def _trust_step(self, xs: FloatArray, us: FloatArray, xn: FloatArray, un: FloatArray) -> float:
