@@ -247,6 +247,8 @@ class ScpConfig:
     model_scaling: bool = False
     curvature_projection: str = "lagrangian"
     trust_memory: bool = False
+    tube_backoff: bool = False
+    tube_backoff_max: float = 1e-2
     trust_memory_fraction: float = 0.75
     curvature_floor: float = 0.0
     model_scale_min: float = 1e-2
@@ -1286,6 +1288,14 @@ class SCPPlanner:
             if polishing:
                 self._set_backoff(gap_acc)  # the merit changes with it: re-evaluate the iterate's
                 j_pen = self._penalized_cost(xs, us, x_goal)
+            elif c.tube_backoff and c.soft_state_bounds and adaptive and it > 1:
+                b = np.clip(2.0 * gap, c.rollout_margin * self._half, c.tube_backoff_max * self._half)
+                if not np.array_equal(b, self._b_used):  # tighten by the last rollout's tracking error
+                    self._b_used = b
+                    lo_t, hi_t = self._xlim
+                    self._xmin = np.where(self._finite, lo_t + b, lo_t)
+                    self._xmax = np.where(self._finite, hi_t - b, hi_t)
+                    j_pen = self._penalized_cost(xs, us, x_goal)
             st, xn, un, lin, vn, t = self.solve_subproblem(x0, x_goal, xs, us, radius)
             qp_times.append(t)
             if st != "solved":
