@@ -248,6 +248,8 @@ class ScpConfig:
     curvature_projection: str = "lagrangian"
     trust_memory: bool = False
     tube_backoff: bool = False
+    constraint_backoff: bool = False
+    constraint_backoff_max: float = 0.05
     tube_backoff_max: float = 1e-2
     trust_memory_fraction: float = 0.75
     curvature_floor: float = 0.0
@@ -480,6 +482,8 @@ class SCPPlanner:
         self._vc_weight = float(c.virtual_control_weight or 10.0)
         self._sub_cache: tuple[FloatArray, ...] | None = None  # the last subproblem's linearization
         self._hess_cache: FloatArray | None = None
+        self._g_backoff: FloatArray | None = None  # back-off of the extra constraints (constraint_backoff)
+        self._g_backoff_next: FloatArray | None = None
 
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> SCPPlanner:
@@ -625,6 +629,13 @@ class SCPPlanner:
             s = q_fb + a[k].T @ s @ (a[k] + b[k] @ gains[k])
             s = 0.5 * (s + s.T)
         return gains
+
+    def _m_extra(self) -> int:
+        """Rows per stage of the extra constraints (one evaluation on a dummy trajectory, cached)."""
+        if self._m_rows is None:
+            n = self.config.N
+            self._m_rows = int(self._eval_constraints(np.zeros((n + 1, 6)) + 0.1, np.zeros((n, 3)))[0].shape[1])
+        return self._m_rows
 
     def _soc_wanted(self, xs: FloatArray, us: FloatArray, xn: FloatArray, un: FloatArray) -> bool:
         """Whether the subproblem's solution is worth a second-order correction (see the config)."""
@@ -777,6 +788,8 @@ class SCPPlanner:
         if self.config.constraints:
             g = self._eval_constraints(xs, us)[0]
             j += lam_s * float(np.sum(np.maximum(g, 0.0)))
+            if self._g_backoff is not None:  # the back-off band of the extra constraints (small weight)
+                j += self.config.margin_weight * float(np.sum(np.maximum(g + self._g_backoff, 0.0)))
         if self.config.soft_state_bounds:  # exactly what the subproblem's soft rows charge
             v_true, v_qp = self._bound_violations(xs)
             j += lam_s * v_true + self.config.margin_weight * v_qp
@@ -896,6 +909,10 @@ class SCPPlanner:
         """Per-call state of :meth:`plan`: trace, curvature scale, multipliers, back-off, slack weight."""
         self.last_trace = []
         self._soc_count = 0
+        c = self.config
+        on = c.constraint_backoff and c.constraints and c.soft_state_bounds and c.solver in QP_SOLVERS
+        self._g_backoff = np.zeros(self._m_extra()) if on else None
+        self._g_backoff_next = None
         self._hess_scale = 1.0
         self._model_scale = 1.0
         self._r_fail = np.inf
@@ -1075,6 +1092,9 @@ class SCPPlanner:
         if correction is None or self._sub_cache is None:
             a, b, cc = self._linearize(xs, us)
             g, gx, gu = self._eval_constraints(xs, us)
+            if self._g_backoff is not None:  # the same rows backed off (charged at margin_weight)
+                g, gx, gu = (np.concatenate((g, g + self._g_backoff), 1), np.concatenate((gx, gx), 1),
+                             np.concatenate((gu, gu), 1))  # fmt: skip
             if c.soft_state_bounds:
                 gb, gbx, gbu = self._soft_bound_rows(xs)
                 g, gx, gu = (np.concatenate((g, gb), 1), np.concatenate((gx, gbx), 1),
@@ -1117,6 +1137,9 @@ class SCPPlanner:
                 h[qp.is_ :] = lam_s
                 if c.soft_state_bounds and weight is None:  # the backed-off limits' rows (the last 6)
                     h[qp.is_ :].reshape(c.N + 1, m)[:, m - 6 :] = c.margin_weight
+                    if self._g_backoff is not None:
+                        mc = self._g_backoff.size
+                        h[qp.is_ :].reshape(c.N + 1, m)[:, mc : 2 * mc] = c.margin_weight
             hd = self._hdiag.copy()
             hd[: qp.nx] = 2 * self._wcur.ravel()
             sig = self._model_scale
@@ -1150,6 +1173,9 @@ class SCPPlanner:
             penalty = lam * v_sum + float(h[qp.is_ :] @ sl)
             if c.soft_state_bounds and qp.ns:  # inside the true limits is clean: not the margin rows
                 sl = sl.reshape(c.N + 1, m)[:, : m - 6]
+                if self._g_backoff is not None:
+                    mc = self._g_backoff.size
+                    sl = np.concatenate((sl[:, :mc], sl[:, 2 * mc :]), axis=1)
             vn = v_sum + float(np.sum(sl))
         if st != "solved":
             return st, xs, us, float("nan"), float("nan"), t
@@ -1288,6 +1314,12 @@ class SCPPlanner:
             if polishing:
                 self._set_backoff(gap_acc)  # the merit changes with it: re-evaluate the iterate's
                 j_pen = self._penalized_cost(xs, us, x_goal)
+            if self._g_backoff is not None and self._g_backoff_next is not None:
+                if not np.array_equal(self._g_backoff, self._g_backoff_next):
+                    self._g_backoff = self._g_backoff_next
+                    j_pen = self._penalized_cost(xs, us, x_goal)
+            if polishing:
+                pass
             elif c.tube_backoff and c.soft_state_bounds and adaptive and it > 1:
                 b = np.clip(2.0 * gap, c.rollout_margin * self._half, c.tube_backoff_max * self._half)
                 if not np.array_equal(b, self._b_used):  # tighten by the last rollout's tracking error
@@ -1313,6 +1345,11 @@ class SCPPlanner:
                     xn, un, vn = xn2, un2, vn2
             xq, uq = xn, un
             xn, un, gap = self._feasible_candidate(xn, un, x0)
+            if self._g_backoff is not None and np.all(np.isfinite(xn)):
+                gq = self._eval_constraints(xq, uq)[0]
+                gr = self._eval_constraints(xn, un)[0]
+                err = np.max(np.abs(gr - gq), axis=0)
+                self._g_backoff_next = np.minimum(2.0 * err, c.constraint_backoff_max)
             step = max(float(np.max(np.abs(xn - xs))), float(np.max(np.abs(un - us))))
             j_new = self._cost(xn, un, x_goal)
             if adaptive:
