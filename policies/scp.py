@@ -251,11 +251,13 @@ class ScpConfig:
     constraint_backoff: bool = False
     constraint_backoff_max: float = 0.05
     tube_backoff_max: float = 1e-2
+    tube_on_reject: bool = False
     trust_memory_fraction: float = 0.75
     curvature_floor: float = 0.0
     model_scale_min: float = 1e-2
     second_order_correction: bool = False
     soc_defect_tol: float = 0.0
+    soc_trigger: str = "always"
     extrapolation_ratio: float = 1.0
     limit_margin: float = 1e-6
     stop_when_exact: bool = True
@@ -1299,6 +1301,7 @@ class SCPPlanner:
         self._reset_plan_state()
         j_pen = self._penalized_cost(xs, us, x_goal) if adaptive else float("nan")
         gap_acc, polishing = np.inf, False
+        last_rejected = False
         j_prev = float("nan")
         costs: list[float] = []
         radii: list[float] = []
@@ -1322,6 +1325,8 @@ class SCPPlanner:
                 pass
             elif c.tube_backoff and c.soft_state_bounds and adaptive and it > 1:
                 b = np.clip(2.0 * gap, c.rollout_margin * self._half, c.tube_backoff_max * self._half)
+                if c.tube_on_reject and not last_rejected:  # accepted: only relax towards what it needs
+                    b = np.minimum(b, self._b_used)
                 if not np.array_equal(b, self._b_used):  # tighten by the last rollout's tracking error
                     self._b_used = b
                     lo_t, hi_t = self._xlim
@@ -1335,7 +1340,8 @@ class SCPPlanner:
                 message = f"subproblem {it} {st} (trust radius {radius:g})"
                 break
             step_tr = self._trust_step(xs, us, xn, un)
-            if adaptive and c.second_order_correction and self._soc_wanted(xs, us, xn, un):
+            soc_always = c.soc_trigger == "always"
+            if adaptive and c.second_order_correction and soc_always and self._soc_wanted(xs, us, xn, un):
                 st2, xn2, un2, _, vn2, t2 = self.solve_subproblem(
                     x0, x_goal, xs, us, radius, correction=-self.dynamics_defect(xn, un)
                 )
@@ -1345,6 +1351,22 @@ class SCPPlanner:
                     xn, un, vn = xn2, un2, vn2
             xq, uq = xn, un
             xn, un, gap = self._feasible_candidate(xn, un, x0)
+            if adaptive and c.second_order_correction and not soc_always:
+                jp1 = self._penalized_cost(xn, un, x_goal)
+                r1 = self._ratio(j_pen, lin, jp1)
+                if not (c.rho2 <= r1 <= c.curvature_high) and self._soc_wanted(xs, us, xq, uq):
+                    gains1 = self._last_gains
+                    st2, xq2, uq2, _, vn2, t2 = self.solve_subproblem(
+                        x0, x_goal, xs, us, radius, correction=-self.dynamics_defect(xq, uq)
+                    )
+                    qp_times.append(t2)
+                    self._soc_count += 1
+                    if st2 == "solved":
+                        xn2, un2, gap2 = self._feasible_candidate(xq2, uq2, x0)
+                        if self._penalized_cost(xn2, un2, x_goal) < jp1:
+                            xq, uq, xn, un, gap, vn = xq2, uq2, xn2, un2, gap2, vn2
+                        else:
+                            self._last_gains = gains1
             if self._g_backoff is not None and np.all(np.isfinite(xn)):
                 gq = self._eval_constraints(xq, uq)[0]
                 gr = self._eval_constraints(xn, un)[0]
@@ -1370,6 +1392,7 @@ class SCPPlanner:
                         step = max(float(np.max(np.abs(xn - xs))), float(np.max(np.abs(un - us))))
                         self.last_trace[-1].update(j=j_new, j_pen=j_pen_new, actual=j_pen - j_pen_new,
                                                    alpha=alpha, ratio=ratio)  # fmt: skip
+                last_rejected = ratio < c.rho0
                 if ratio < c.rho0:  # rejected
                     if radius < c.trust_radius_min:
                         status, message = "failed", f"trust region collapsed below {c.trust_radius_min:g}"
