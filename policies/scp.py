@@ -190,6 +190,42 @@ class ScpConfig:
         curvature_high: when the model's own curvature (not the trust region) limited an accepted step
             and its ratio exceeded this, the model is over-curved (the PSD projection drops negative
             curvature): the second-order term's scale halves; it doubles back (up to 1) below rho2.
+        tail_aids: the default of the five SCvx tail aids below (each ``None`` field takes it; they only
+            act in ``adaptive`` mode with ``feedback_rollout`` and a fast-path solver). Measured on the
+            seeded 100-pair suite of :mod:`reachboom_gym.benchmarks.torque` (earth, <= 30 iterations):
+            86 % converged without, 97 % with all five (mars 99 -> 100 %, moon and zero 100 %); the
+            paper task's plan then takes 8 QPs instead of 4 (~120 vs ~72 ms), over the 80 ms target, so
+            the default stays off (see docs/results/torque.md).
+        second_order_correction: after each subproblem, re-solve it once with the dynamics rows' affine
+            term corrected by the nonlinear defect of its solution, c_k + f_d(x*_k, u*_k) - x*_{k+1}
+            (everything else as in the first solve), and roll out that solution: the second-order
+            correction step of SQP (Nocedal & Wright, Numerical Optimization, section 18.3). The
+            linearized trajectory then lies on the nonlinear one to second order, so the limits the QP
+            rides are where the rollout meets them (without it a rollout drifted up to 10 % of the step
+            off its plan and the ratio test saw a different trajectory; earth 86 -> 92 % alone). Costs a
+            second QP per iteration (``ScpResult.qp_times`` lists both; ``iterations`` counts SCP
+            iterations, i.e. linearizations).
+        backtracking: on a rejected step, try up to this many halvings of the step along the same
+            direction (closed-loop rollouts with the step's gains, no new QP) and accept the first whose
+            merit decrease is >= rho1 times alpha times the predicted one (Nocedal & Yuan's combination of
+            trust region and line search); the radius becomes that shorter step. None -> 1 with
+            ``tail_aids``, else 0.
+        model_scaling, model_scale_min: once the second-order term's scale is below ``model_scale_min``
+            and steps that the model's own curvature limited still see ratio > ``curvature_high``, scale
+            the whole model curvature (the cost's Gauss-Newton part too; its gradient stays exact) by
+            halves down to ``model_scale_min``, doubling back below rho2 (Levenberg-Marquardt style, in
+            the other direction: the convex model cannot hold the negative curvature the gravity-loaded
+            path has, and the ratio sat at 1.7-2 with the radius at its maximum).
+        tube_backoff, tube_backoff_max: the QP's state limits back off by twice the last rollout's
+            tracking error (between ``rollout_margin`` and ``tube_backoff_max`` of each half-range; a
+            constraint tightening by the expected tracking error, as in tube MPC) instead of the fixed
+            ``rollout_margin``: rollouts of large steps left the speed and joint limits by more than the
+            fixed back-off and were rejected for it every second iteration.
+        constraint_backoff, constraint_backoff_max: the extra constraints (the bending moment) get a
+            second row each, backed off by twice the last rollout's change of g (at most
+            ``constraint_backoff_max``, the constraint's units) and charged at ``margin_weight`` in the QP
+            and merit alike (as the state limits' back-off rows): a plan riding the moment limit no longer
+            sees its rollout cross it (ratio stuck near 0.4 at radius ~0.02). Not with the cvxpy solvers.
         stop_when_exact: for ``accel`` without extra constraints (an exactly linear problem), also stop
             as soon as the trust region is inactive at the subproblem's solution: that solution then
             satisfies the KKT conditions of the whole problem, so it is the optimum (interior-point
@@ -241,24 +277,15 @@ class ScpConfig:
     feedback_q: tuple[float, ...] | None = None
     second_order: bool | None = None
     curvature_high: float = 1.1
-    extrapolation: int = 0
-    relinearize_gains: bool = False
-    backtracking: int = 0
-    model_scaling: bool = False
-    curvature_projection: str = "lagrangian"
-    trust_memory: bool = False
-    tube_backoff: bool = False
-    constraint_backoff: bool = False
-    constraint_backoff_max: float = 0.05
+    tail_aids: bool = False
+    second_order_correction: bool | None = None
+    backtracking: int | None = None
+    model_scaling: bool | None = None
+    model_scale_min: float = 0.5
+    tube_backoff: bool | None = None
     tube_backoff_max: float = 1e-2
-    tube_on_reject: bool = False
-    trust_memory_fraction: float = 0.75
-    curvature_floor: float = 0.0
-    model_scale_min: float = 1e-2
-    second_order_correction: bool = False
-    soc_defect_tol: float = 0.0
-    soc_trigger: str = "always"
-    extrapolation_ratio: float = 1.0
+    constraint_backoff: bool | None = None
+    constraint_backoff_max: float = 0.05
     limit_margin: float = 1e-6
     stop_when_exact: bool = True
 
@@ -301,6 +328,14 @@ class ScpConfig:
         for name in ("rollout_margin", "rollout_margin_min"):
             if not (0.0 <= getattr(self, name) < 0.1):
                 raise ValueError(f"{name} must be in [0, 0.1), got {getattr(self, name)!r}")
+        bt = self.backtracking
+        if bt is not None and (int(bt) != bt or bt < 0):
+            raise ValueError(f"backtracking must be an integer >= 0 (or None), got {bt!r}")
+        if not (0.0 < self.model_scale_min <= 1.0):
+            raise ValueError(f"model_scale_min must be in (0, 1], got {self.model_scale_min!r}")
+        for name in ("tube_backoff_max", "constraint_backoff_max"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)!r}")
         if not (np.isfinite(self.stationarity_tol) and self.stationarity_tol >= 0):
             raise ValueError(f"stationarity_tol must be finite and >= 0, got {self.stationarity_tol!r}")
         if self.feedback_q is not None:
@@ -342,14 +377,26 @@ class ScpConfig:
         fb = t if self.feedback_rollout is None else self.feedback_rollout
         vc = t if self.virtual_control is None else self.virtual_control
         vcw = self.virtual_control_weight or (1e3 if fb else 10.0)
+        tr = self.trust_region or ("adaptive" if t else "fixed")
+        can = bool(fb and tr == "adaptive" and self.solver in QP_SOLVERS)  # where the tail aids act
+        soft = bool((fb and vc) if self.soft_state_bounds is None else self.soft_state_bounds)
+
+        def aid(v: bool | None) -> bool:
+            return bool(self.tail_aids if v is None else v) and can
+
         return replace(
             self,
+            second_order_correction=aid(self.second_order_correction),
+            backtracking=int(self.backtracking if self.backtracking is not None else self.tail_aids) * can,
+            model_scaling=aid(self.model_scaling),
+            tube_backoff=aid(self.tube_backoff) and soft,
+            constraint_backoff=aid(self.constraint_backoff) and soft and bool(self.constraints),
             virtual_control_weight=vcw,
             slack_weight=self.slack_weight or (10.0 if fb else None),
             feedback_q=self.feedback_q
             if self.feedback_q is not None
             else ((1.0,) * 6 if fb and t else self.Q),
-            trust_region=self.trust_region or ("adaptive" if t else "fixed"),
+            trust_region=tr,
             speed_limits=t if self.speed_limits is None else self.speed_limits,
             virtual_control=t if self.virtual_control is None else self.virtual_control,
             initial_guess=self.initial_guess or ("inverse_dynamics" if t else "rollout"),
@@ -357,7 +404,7 @@ class ScpConfig:
             final_rollout=t if self.final_rollout is None else self.final_rollout,
             second_order=bool(fb if self.second_order is None else self.second_order)
             and self.solver == "piqp",
-            soft_state_bounds=bool((fb and vc) if self.soft_state_bounds is None else self.soft_state_bounds),
+            soft_state_bounds=soft,
             solver_eps=self.solver_eps or (1e-6 if self.solver == "osqp" else 1e-9),
         )
 
@@ -612,7 +659,6 @@ class SCPPlanner:
         Returns states (N+1, 6) and the applied inputs (N, 3) (clipped to u_max); re-simulating those
         inputs with :func:`reachboom_gym.model.rollout` reproduces the states exactly.
         """
-        c = self.config
         a, b = ab if ab is not None else self._linearize(xs, us)[:2]
         gains = self._tvlqr_gains(a, b)
         self._last_gains = gains
@@ -632,17 +678,69 @@ class SCPPlanner:
             s = 0.5 * (s + s.T)
         return gains
 
+    def _move_backoffs(self, polishing: bool, gap_acc: float, gap: float | None) -> bool:
+        """Before a subproblem: polishing sets the back-off from the accepted iterate's tracking error
+        ``gap_acc``; else (``gap`` not None) the tail aids' back-offs follow the last rollout's ``gap``.
+        True if a back-off changed."""
+        if polishing:
+            self._set_backoff(gap_acc)
+            return True
+        return gap is not None and self._update_backoffs(gap)
+
+    def _update_backoffs(self, gap: float) -> bool:
+        """Move the back-offs to the last rollout's tracking error ``gap`` (``tube_backoff``,
+        ``constraint_backoff``); True if one changed (the merit's back-off bands then moved too)."""
+        c = self.config
+        changed = False
+        if self._g_backoff is not None and self._g_backoff_next is not None:
+            if not np.array_equal(self._g_backoff, self._g_backoff_next):
+                self._g_backoff, changed = self._g_backoff_next, True
+        if c.tube_backoff:
+            b = np.clip(2.0 * gap, c.rollout_margin * self._half, c.tube_backoff_max * self._half)
+            if not np.array_equal(b, self._b_used):
+                self._b_used, changed = b, True
+                lo, hi = self._xlim
+                self._xmin = np.where(self._finite, lo + b, lo)
+                self._xmax = np.where(self._finite, hi - b, hi)
+        return changed
+
+    def _measure_constraint_gap(self, xq: FloatArray, uq: FloatArray, xr: FloatArray, ur: FloatArray) -> None:
+        """``constraint_backoff``: the next back-off of each extra constraint row, twice the largest
+        change of g between the subproblem's solution (xq, uq) and its rollout (xr, ur), capped."""
+        if self._g_backoff is None or not np.all(np.isfinite(xr)):
+            return
+        err = np.max(np.abs(self._eval_constraints(xr, ur)[0] - self._eval_constraints(xq, uq)[0]), axis=0)
+        self._g_backoff_next = np.minimum(2.0 * err, self.config.constraint_backoff_max)
+
     def _m_extra(self) -> int:
         """Rows per stage of the extra constraints (one evaluation on a dummy trajectory, cached)."""
         if self._m_rows is None:
             n = self.config.N
-            self._m_rows = int(self._eval_constraints(np.zeros((n + 1, 6)) + 0.1, np.zeros((n, 3)))[0].shape[1])
+            xs = np.full((n + 1, 6), 0.1)
+            self._m_rows = int(self._eval_constraints(xs, np.zeros((n, 3)))[0].shape[1])
         return self._m_rows
 
-    def _soc_wanted(self, xs: FloatArray, us: FloatArray, xn: FloatArray, un: FloatArray) -> bool:
-        """Whether the subproblem's solution is worth a second-order correction (see the config)."""
-        d = float(np.max(np.abs(self.dynamics_defect(xn, un))))
-        return d > self.config.soc_defect_tol
+    def _corrected(
+        self,
+        x0: FloatArray,
+        x_goal: FloatArray,
+        old: tuple[FloatArray, FloatArray],
+        sol: tuple[FloatArray, FloatArray, float],
+        radius: float,
+        qp_times: list[float],
+    ) -> tuple[FloatArray, FloatArray, float]:
+        """With ``second_order_correction``, the second-order correction of the subproblem solution
+        ``sol`` (states, inputs, |v|_1) about the iterate ``old``: the same subproblem with the dynamics'
+        affine term corrected by sol's nonlinear defect (its QP time is appended to ``qp_times``). The
+        first solution is kept if the correction is off or its solve fails."""
+        if not self.config.second_order_correction:
+            return sol
+        xn, un, _ = sol
+        st, xc, uc, _, vc, t = self.solve_subproblem(
+            x0, x_goal, old[0], old[1], radius, correction=-self.dynamics_defect(xn, un)
+        )
+        qp_times.append(t)
+        return (xc, uc, vc) if st == "solved" else sol
 
     def _backtrack(
         self,
@@ -665,7 +763,7 @@ class SCPPlanner:
         xs, us = old
         dx, du = qp[0] - xs, qp[1] - us
         alpha = 1.0
-        for _ in range(c.backtracking):
+        for _ in range(int(c.backtracking or 0)):
             alpha *= 0.5
             xt = xs + alpha * dx
             ut = np.clip(us + alpha * du, -self._ubound, self._ubound)
@@ -676,41 +774,6 @@ class SCPPlanner:
             if np.isfinite(ratio) and ratio >= c.rho1:
                 return xe, ue, je, float(np.max(np.abs(xe - xt))), alpha, float(ratio)
         return None
-
-    def _extrapolate(
-        self,
-        old: tuple[FloatArray, FloatArray],
-        qp: tuple[FloatArray, FloatArray],
-        taken: tuple[FloatArray, FloatArray, float, float],
-        x0: FloatArray,
-        x_goal: FloatArray,
-    ) -> tuple[FloatArray, FloatArray, float, float, float]:
-        """Extrapolation along an accepted subproblem step (``extrapolation``).
-
-        The step's reference moves from the iterate ``old`` (states (N+1, 6), inputs (N, 3)) to the
-        subproblem's solution ``qp``; ``taken`` is its closed-loop rollout (states, inputs, merit,
-        tracking gap). The reference is pushed further along the same direction, alpha = 2, 4, ...
-        (inputs clipped to the actuator bound), each closed-loop rolled out with the same TV-LQR gains,
-        while the merit keeps falling (at most ``extrapolation`` doublings). Returns the best rollout's
-        states, inputs, merit and gap, and its alpha (1: the step itself was best).
-        """
-        c = self.config
-        xs, us = old
-        dx, du = qp[0] - xs, qp[1] - us
-        best_x, best_u, best_j, best_gap = taken
-        best_alpha, alpha = 1.0, 1.0
-        for _ in range(c.extrapolation):
-            alpha *= 2.0
-            xt = xs + alpha * dx
-            ut = np.clip(us + alpha * du, -self._ubound, self._ubound)
-            with np.errstate(all="ignore"):
-                xe, ue = self._closed_loop(xt, ut, self._last_gains, x0)
-            je = self._penalized_cost(xe, ue, x_goal)
-            if not je < best_j:
-                break
-            best_x, best_u, best_j, best_alpha = xe, ue, je, alpha
-            best_gap = float(np.max(np.abs(xe - xt)))
-        return best_x, best_u, best_j, best_gap, best_alpha
 
     def _closed_loop(
         self, xs: FloatArray, us: FloatArray, gains: FloatArray, x0: FloatArray | None
@@ -730,7 +793,7 @@ class SCPPlanner:
         """With ``feedback_rollout``, the closed-loop rollout of a subproblem solution and its distance."""
         if not self.config.feedback_rollout:
             return xn, un, 0.0
-        xr, ur = self.feedback_rollout(xn, un, x0, None if self.config.relinearize_gains else self._last_ab)
+        xr, ur = self.feedback_rollout(xn, un, x0, self._last_ab)
         return xr, ur, float(np.max(np.abs(xr - xn)))
 
     def _check_rollout(
@@ -864,15 +927,6 @@ class SCPPlanner:
         gp = np.einsum("kr,kjrc->kjc", lam[1:], jp)  # (N, 9, 9)
         hess = (gp - g0[:, None, :]) / eps[:, :, None]
         hess = 0.5 * (hess + np.swapaxes(hess, 1, 2))
-        if c.curvature_projection == "stage":  # project cost block + curvature, keep the cost's part
-            d = np.concatenate((2.0 * self._wcur[:-1], np.broadcast_to(2.0 * self._r, (n, 3))), axis=1)
-            idx9 = np.arange(9)
-            hess[:, idx9, idx9] += d
-            ev, vec = np.linalg.eigh(hess)
-            out = np.einsum("kij,kj,klj->kil", vec, np.maximum(ev, c.curvature_floor * d.max(1, keepdims=True)),
-                            vec)  # fmt: skip
-            out[:, idx9, idx9] -= d
-            return out
         ev, vec = np.linalg.eigh(hess)
         return np.einsum("kij,kj,klj->kil", vec, np.maximum(ev, 0.0), vec)
 
@@ -910,14 +964,10 @@ class SCPPlanner:
     def _reset_plan_state(self) -> None:
         """Per-call state of :meth:`plan`: trace, curvature scale, multipliers, back-off, slack weight."""
         self.last_trace = []
-        self._soc_count = 0
-        c = self.config
-        on = c.constraint_backoff and c.constraints and c.soft_state_bounds and c.solver in QP_SOLVERS
-        self._g_backoff = np.zeros(self._m_extra()) if on else None
+        self._g_backoff = np.zeros(self._m_extra()) if self.config.constraint_backoff else None
         self._g_backoff_next = None
         self._hess_scale = 1.0
         self._model_scale = 1.0
-        self._r_fail = np.inf
         if isinstance(self._qp, _BlockHessianQP):
             self._qp.last_y = None  # the previous plan's multipliers belong to another problem
         if self.config.soft_state_bounds:
@@ -966,7 +1016,6 @@ class SCPPlanner:
         c = self.config
         if ratio < c.rho0:  # reject: shrink below the step taken (a radius the step did not reach would
             # return the same step again); below trust_radius_min means collapse
-            self._r_fail = min(radius, step_tr)
             return max(min(radius, step_tr) * c.trust_shrink, c.trust_radius_min * 0.999)
         if c.second_order and step_tr < (1.0 - 1e-3) * radius:  # the model's own curvature limited the
             # step: fit the curvature scale to the ratio (over-curved -> ratio > 1)
@@ -983,11 +1032,7 @@ class SCPPlanner:
         if ratio < c.rho1:
             return max(radius * c.trust_shrink, c.trust_radius_min)
         if ratio >= c.rho2:
-            grown = radius * c.trust_grow
-            if c.trust_memory:  # not straight back to a radius whose step was just rejected
-                grown = min(grown, max(radius, c.trust_memory_fraction * self._r_fail))
-                self._r_fail *= c.trust_grow
-            return min(grown, c.trust_radius_max)
+            return min(radius * c.trust_grow, c.trust_radius_max)
         return radius
 
     def _trust_step(self, xs: FloatArray, us: FloatArray, xn: FloatArray, un: FloatArray) -> float:
@@ -1071,6 +1116,80 @@ class SCPPlanner:
             return 1.0
         return mass_diagonal(xs[:-1, :3], c.params, c.dynamics) / c.dt
 
+    def _linear_model(
+        self, xs: FloatArray, us: FloatArray, correction: FloatArray | None
+    ) -> tuple[FloatArray, ...]:
+        """Linearization about (xs, us): A (N, 6, 6), B (N, 6, 3), c (N, 6) of the dynamics and the
+        constraint rows g, Gx, Gu (N+1, m, .) (extra constraints, their back-off copies, the soft state
+        limits). With ``correction`` (N, 6): the previous call's, with c + correction (no re-evaluation)."""
+        c = self.config
+        if correction is not None and self._sub_cache is not None:
+            a, b, cc, g, gx, gu = self._sub_cache
+            self._last_ab = (a, b)
+            return a, b, cc + correction, g, gx, gu
+        a, b, cc = self._linearize(xs, us)
+        g, gx, gu = self._eval_constraints(xs, us)
+        if self._g_backoff is not None:  # the same rows backed off (charged at margin_weight)
+            g, gx, gu = (
+                np.concatenate((g, g + self._g_backoff), 1),
+                np.concatenate((gx, gx), 1),
+                np.concatenate((gu, gu), 1),
+            )
+        if c.soft_state_bounds:
+            gb, gbx, gbu = self._soft_bound_rows(xs)
+            g, gx, gu = np.concatenate((g, gb), 1), np.concatenate((gx, gbx), 1), np.concatenate((gu, gbu), 1)
+        self._sub_cache = (a, b, cc, g, gx, gu)
+        self._hess_cache = None
+        self._last_ab = (a, b)
+        return a, b, cc, g, gx, gu
+
+    def _set_qp_cost(
+        self,
+        qp: SparseScpQP,
+        xs: FloatArray,
+        us: FloatArray,
+        x_goal: FloatArray,
+        a: FloatArray,
+        h: FloatArray,
+        reuse: bool,
+    ) -> FloatArray | None:
+        """Write the QP's Hessian and linear term h (n,) (penalties already in h) about the iterate:
+        the cost's exact Hessian (scaled by ``model_scaling``'s factor, its gradient kept exact) plus the
+        second-order blocks (``reuse``: the previous call's blocks). Returns the blocks (N, 9, 9) or None."""
+        hd = self._hdiag.copy()
+        hd[: qp.nx] = 2 * self._wcur.ravel()
+        sig = self._model_scale
+        if sig < 1.0:  # the cost's curvature scaled by sig, its gradient at the iterate kept exact
+            h[: qp.nx] += (1.0 - sig) * hd[: qp.nx] * (xs - x_goal).ravel()
+            h[qp.iu : qp.iu + qp.nu] += (1.0 - sig) * hd[qp.iu : qp.iu + qp.nu] * us.ravel()
+            hd[: qp.iu + qp.nu] *= sig
+        if not isinstance(qp, _BlockHessianQP):
+            qp.set_cost(hd, h)
+            return None
+        if not reuse or self._hess_cache is None:
+            self._hess_cache = self._hess_scale * self._lagrangian_hessian(xs, us, a, x_goal)
+        hess = sig * self._hess_cache
+        zbar = np.concatenate((xs[:-1] - x_goal, us), axis=1)  # (N, 9), QP coordinates
+        hz = np.einsum("kij,kj->ki", hess, zbar)
+        h[: qp.nx - 6] -= hz[:, :6].ravel()
+        h[qp.iu : qp.iu + qp.nu] -= hz[:, 6:].ravel()
+        qp.set_block_cost(hd, hess, h)
+        return hess
+
+    def _curvature_terms(
+        self, xs: FloatArray, us: FloatArray, xn: FloatArray, un: FloatArray, hess: FloatArray | None
+    ) -> float:
+        """What the QP's model adds to J + penalties at its solution (xn, un) for a step from (xs, us):
+        the second-order blocks' term, minus the cost curvature ``model_scaling`` took out."""
+        out = 0.0
+        if hess is not None:
+            dz = np.concatenate((xn[:-1] - xs[:-1], un - us), axis=1)
+            out += 0.5 * float(np.einsum("ki,kij,kj->", dz, hess, dz))
+        if self._model_scale < 1.0:
+            dx, du = xn - xs, un - us
+            out -= (1.0 - self._model_scale) * float(np.sum(self._wcur * dx**2) + np.sum(self._r * du**2))
+        return out
+
     def solve_subproblem(
         self,
         x0: FloatArray,
@@ -1091,22 +1210,7 @@ class SCPPlanner:
         c = self.config
         lam = self._vc_weight if weight is None else float(weight)
         lam_s = self._lam_s if weight is None else float(weight)
-        if correction is None or self._sub_cache is None:
-            a, b, cc = self._linearize(xs, us)
-            g, gx, gu = self._eval_constraints(xs, us)
-            if self._g_backoff is not None:  # the same rows backed off (charged at margin_weight)
-                g, gx, gu = (np.concatenate((g, g + self._g_backoff), 1), np.concatenate((gx, gx), 1),
-                             np.concatenate((gu, gu), 1))  # fmt: skip
-            if c.soft_state_bounds:
-                gb, gbx, gbu = self._soft_bound_rows(xs)
-                g, gx, gu = (np.concatenate((g, gb), 1), np.concatenate((gx, gbx), 1),
-                             np.concatenate((gu, gbu), 1))  # fmt: skip
-            self._sub_cache = (a, b, cc, g, gx, gu)
-            self._hess_cache = None
-        else:
-            a, b, cc, g, gx, gu = self._sub_cache
-            cc = cc + correction
-        self._last_ab = (a, b)
+        a, b, cc, g, gx, gu = self._linear_model(xs, us, correction)
         m = g.shape[1]
         ue = np.vstack((us, us[-1:]))
         rhs = -g + np.einsum("kmi,ki->km", gx, xs) + np.einsum("kmi,ki->km", gu, ue)
@@ -1142,25 +1246,7 @@ class SCPPlanner:
                     if self._g_backoff is not None:
                         mc = self._g_backoff.size
                         h[qp.is_ :].reshape(c.N + 1, m)[:, mc : 2 * mc] = c.margin_weight
-            hd = self._hdiag.copy()
-            hd[: qp.nx] = 2 * self._wcur.ravel()
-            sig = self._model_scale
-            if sig < 1.0:  # the cost's curvature scaled by sig, its gradient at the iterate kept exact
-                h[: qp.nx] += (1.0 - sig) * hd[: qp.nx] * (xs - x_goal).ravel()
-                h[qp.iu : qp.iu + qp.nu] += (1.0 - sig) * hd[qp.iu : qp.iu + qp.nu] * us.ravel()
-                hd[: qp.iu + qp.nu] *= sig
-            if isinstance(qp, _BlockHessianQP):
-                if correction is None or self._hess_cache is None:
-                    self._hess_cache = self._hess_scale * self._lagrangian_hessian(xs, us, a, x_goal)
-                hess = sig * self._hess_cache
-                zbar = np.concatenate((xs[:-1] - x_goal, us), axis=1)  # (N, 9), QP coordinates
-                hz = np.einsum("kij,kj->ki", hess, zbar)
-                h[: qp.nx - 6] -= hz[:, :6].ravel()
-                h[qp.iu : qp.iu + qp.nu] -= hz[:, 6:].ravel()
-                qp.set_block_cost(hd, hess, h)
-            else:
-                hess = None
-                qp.set_cost(hd, h)
+            hess = self._set_qp_cost(qp, xs, us, x_goal, a, h, reuse=correction is not None)
             qp.set_bounds(lo - shift, hi - shift)
             warm = self.last_qp_solution if c.solver == "osqp" else None
             sol = qp.solve(warm if warm is not None and warm.shape == (qp.n,) else None)
@@ -1183,12 +1269,8 @@ class SCPPlanner:
             return st, xs, us, float("nan"), float("nan"), t
         xn[0] = x0  # pinned by an equality; remove the solver's round-off
         lin = self._cost(xn, un, x_goal) + penalty
-        if c.solver not in ("cvxpy", "cvxpy_rebuild") and hess is not None:
-            dz = np.concatenate((xn[:-1] - xs[:-1], un - us), axis=1)
-            lin += 0.5 * float(np.einsum("ki,kij,kj->", dz, hess, dz))  # the model's curvature term
-        if c.solver not in ("cvxpy", "cvxpy_rebuild") and self._model_scale < 1.0:
-            dx, du = xn - xs, un - us
-            lin -= (1.0 - self._model_scale) * (np.sum(self._wcur * dx**2) + np.sum(self._r * du**2))
+        if c.solver not in ("cvxpy", "cvxpy_rebuild"):
+            lin += self._curvature_terms(xs, us, xn, un, hess)
         return st, xn, un, lin, vn, t
 
     def _plan_args(
@@ -1301,7 +1383,6 @@ class SCPPlanner:
         self._reset_plan_state()
         j_pen = self._penalized_cost(xs, us, x_goal) if adaptive else float("nan")
         gap_acc, polishing = np.inf, False
-        last_rejected = False
         j_prev = float("nan")
         costs: list[float] = []
         radii: list[float] = []
@@ -1314,25 +1395,8 @@ class SCPPlanner:
             it += 1
             radii.append(radius)
             r_used = radius
-            if polishing:
-                self._set_backoff(gap_acc)  # the merit changes with it: re-evaluate the iterate's
-                j_pen = self._penalized_cost(xs, us, x_goal)
-            if self._g_backoff is not None and self._g_backoff_next is not None:
-                if not np.array_equal(self._g_backoff, self._g_backoff_next):
-                    self._g_backoff = self._g_backoff_next
-                    j_pen = self._penalized_cost(xs, us, x_goal)
-            if polishing:
-                pass
-            elif c.tube_backoff and c.soft_state_bounds and adaptive and it > 1:
-                b = np.clip(2.0 * gap, c.rollout_margin * self._half, c.tube_backoff_max * self._half)
-                if c.tube_on_reject and not last_rejected:  # accepted: only relax towards what it needs
-                    b = np.minimum(b, self._b_used)
-                if not np.array_equal(b, self._b_used):  # tighten by the last rollout's tracking error
-                    self._b_used = b
-                    lo_t, hi_t = self._xlim
-                    self._xmin = np.where(self._finite, lo_t + b, lo_t)
-                    self._xmax = np.where(self._finite, hi_t - b, hi_t)
-                    j_pen = self._penalized_cost(xs, us, x_goal)
+            if self._move_backoffs(polishing, gap_acc, gap if adaptive and it > 1 else None):
+                j_pen = self._penalized_cost(xs, us, x_goal)  # the merit's back-off bands moved with them
             st, xn, un, lin, vn, t = self.solve_subproblem(x0, x_goal, xs, us, radius)
             qp_times.append(t)
             if st != "solved":
@@ -1340,38 +1404,9 @@ class SCPPlanner:
                 message = f"subproblem {it} {st} (trust radius {radius:g})"
                 break
             step_tr = self._trust_step(xs, us, xn, un)
-            soc_always = c.soc_trigger == "always"
-            if adaptive and c.second_order_correction and soc_always and self._soc_wanted(xs, us, xn, un):
-                st2, xn2, un2, _, vn2, t2 = self.solve_subproblem(
-                    x0, x_goal, xs, us, radius, correction=-self.dynamics_defect(xn, un)
-                )
-                qp_times.append(t2)
-                self._soc_count += 1
-                if st2 == "solved":
-                    xn, un, vn = xn2, un2, vn2
-            xq, uq = xn, un
-            xn, un, gap = self._feasible_candidate(xn, un, x0)
-            if adaptive and c.second_order_correction and not soc_always:
-                jp1 = self._penalized_cost(xn, un, x_goal)
-                r1 = self._ratio(j_pen, lin, jp1)
-                if not (c.rho2 <= r1 <= c.curvature_high) and self._soc_wanted(xs, us, xq, uq):
-                    gains1 = self._last_gains
-                    st2, xq2, uq2, _, vn2, t2 = self.solve_subproblem(
-                        x0, x_goal, xs, us, radius, correction=-self.dynamics_defect(xq, uq)
-                    )
-                    qp_times.append(t2)
-                    self._soc_count += 1
-                    if st2 == "solved":
-                        xn2, un2, gap2 = self._feasible_candidate(xq2, uq2, x0)
-                        if self._penalized_cost(xn2, un2, x_goal) < jp1:
-                            xq, uq, xn, un, gap, vn = xq2, uq2, xn2, un2, gap2, vn2
-                        else:
-                            self._last_gains = gains1
-            if self._g_backoff is not None and np.all(np.isfinite(xn)):
-                gq = self._eval_constraints(xq, uq)[0]
-                gr = self._eval_constraints(xn, un)[0]
-                err = np.max(np.abs(gr - gq), axis=0)
-                self._g_backoff_next = np.minimum(2.0 * err, c.constraint_backoff_max)
+            xq, uq, vn = self._corrected(x0, x_goal, (xs, us), (xn, un, vn), radius, qp_times)
+            xn, un, gap = self._feasible_candidate(xq, uq, x0)
+            self._measure_constraint_gap(xq, uq, xn, un)
             step = max(float(np.max(np.abs(xn - xs))), float(np.max(np.abs(un - us))))
             j_new = self._cost(xn, un, x_goal)
             if adaptive:
@@ -1383,30 +1418,23 @@ class SCPPlanner:
                      "predicted": predicted, "actual": j_pen - j_pen_new, "v": vn, "step": step, "gap": gap}
                 )  # fmt: skip
                 radius = self._next_radius(ratio, radius, step_tr)
-                if ratio < c.rho0 and c.backtracking and c.feedback_rollout:
-                    bt = self._backtrack((xs, us), (xq, uq), j_pen, predicted, x0, x_goal)
-                    if bt is not None:  # a shorter step along the same direction: accepted
-                        xn, un, j_pen_new, gap, alpha, ratio = bt
-                        radius = max(alpha * step_tr, c.trust_radius_min)
-                        j_new = self._cost(xn, un, x_goal)
-                        step = max(float(np.max(np.abs(xn - xs))), float(np.max(np.abs(un - us))))
-                        self.last_trace[-1].update(j=j_new, j_pen=j_pen_new, actual=j_pen - j_pen_new,
-                                                   alpha=alpha, ratio=ratio)  # fmt: skip
-                last_rejected = ratio < c.rho0
+                bt = (
+                    self._backtrack((xs, us), (xq, uq), j_pen, predicted, x0, x_goal)
+                    if ratio < c.rho0
+                    else None
+                )
+                if bt is not None:  # a shorter step along the same direction: accepted
+                    xn, un, j_pen_new, gap, alpha, ratio = bt
+                    radius = max(alpha * step_tr, c.trust_radius_min)
+                    j_new = self._cost(xn, un, x_goal)
+                    step = max(float(np.max(np.abs(xn - xs))), float(np.max(np.abs(un - us))))
+                    self.last_trace[-1].update(j=j_new, j_pen=j_pen_new, actual=j_pen - j_pen_new,
+                                               alpha=alpha, ratio=ratio)  # fmt: skip
                 if ratio < c.rho0:  # rejected
                     if radius < c.trust_radius_min:
                         status, message = "failed", f"trust region collapsed below {c.trust_radius_min:g}"
                         break
                     continue
-                if c.extrapolation and ratio >= c.extrapolation_ratio and c.feedback_rollout:
-                    xn, un, j_pen_new, gap, alpha = self._extrapolate(
-                        (xs, us), (xq, uq), (xn, un, j_pen_new, gap), x0, x_goal
-                    )
-                    self.last_trace[-1]["alpha"] = alpha
-                    if alpha > 1.0:
-                        j_new = self._cost(xn, un, x_goal)
-                        step = max(float(np.max(np.abs(xn - xs))), float(np.max(np.abs(un - us))))
-                        self.last_trace[-1].update(j=j_new, j_pen=j_pen_new, actual=j_pen - j_pen_new)
                 j_pen = j_pen_new
                 gap_acc = gap
             xs, us, vnorm = xn, un, vn
