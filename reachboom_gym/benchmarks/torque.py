@@ -12,8 +12,14 @@ its inputs open loop through the nonlinear RK4 model from x0 lands within 1 cm (
 norm of q, m or rad) of the planned end point. Iteration counts and wall times are reported as
 distributions (median, p90, max) and a histogram PNG.
 
-Speed: the ``lagrangian`` SCP plan of the paper's reach task (mars) beside the paper-style loop
-(cvxpy rebuilt every iteration), and the RTI-style MPC step (one QP per step, shifted warm start).
+The suite runs twice: with the default settings and with the SCvx tail aids
+(:data:`TAIL_AIDS`: ``ScpConfig(tail_aids=True)``: second-order correction, backtracking, model
+curvature scaling, tube back-off of the state limits, back-off rows for the bending moment; see
+:class:`policies.scp.ScpConfig`), which are off by default because they double the paper task's QPs.
+
+Speed: the ``lagrangian`` SCP plan of the paper's reach task (mars), default and with the tail aids,
+beside the paper-style loop (cvxpy rebuilt every iteration), and the RTI-style MPC step (one QP per
+step, shifted warm start).
 """
 
 from __future__ import annotations
@@ -49,6 +55,8 @@ COST_TOL = 1e-4
 #: guess) only gets what an early failure (``failed`` / ``infeasible``) left over: splitting 15 + 15
 #: threw away the first start's progress (measured on 30 earth pairs: 57 % vs 87 % converged).
 FIRST_TRY = MAX_ITERATIONS
+#: Planner overrides of the suite's second configuration (the SCvx tail aids, off by default).
+TAIL_AIDS: dict[str, Any] = {"tail_aids": True}
 PAPER_START = (0.0, 0.0, 0.05)
 PAPER_GOAL = (0.5, 0.5, 1.5)
 
@@ -93,12 +101,13 @@ def plan_case(planner: Any, x0: FloatArray, xg: FloatArray) -> dict[str, Any]:
     c = planner.config
     t0 = time.perf_counter()
     res = planner.plan(x0, xg, initial=inverse_dynamics_guess(planner, x0, xg), max_iterations=FIRST_TRY)
-    iterations = res.iterations
+    iterations, qps = res.iterations, len(res.qp_times)
     if res.status != "converged" and iterations < MAX_ITERATIONS:  # second start: gravity-hold guess
         res = planner.plan(
             x0, xg, initial=gravity_hold_guess(planner, x0), max_iterations=MAX_ITERATIONS - iterations
         )
         iterations += res.iterations
+        qps += len(res.qp_times)
     elapsed = time.perf_counter() - t0
     try:
         with np.errstate(all="ignore"):
@@ -118,6 +127,7 @@ def plan_case(planner: Any, x0: FloatArray, xg: FloatArray) -> dict[str, Any]:
         "status": res.status,
         "converged": ok,
         "iterations": int(iterations),
+        "qp_solves": int(qps),
         "solve_time": float(elapsed),
         "cost": float(res.cost),
         "resim_error": resim,
@@ -131,17 +141,25 @@ def plan_case(planner: Any, x0: FloatArray, xg: FloatArray) -> dict[str, Any]:
 
 
 def convergence_suite(
-    gravity: str, n: int, seed: int = 0, model: str = "lagrangian", progress: bool = False
+    gravity: str,
+    n: int,
+    seed: int = 0,
+    model: str = "lagrangian",
+    progress: bool = False,
+    **overrides: Any,
 ) -> list[dict[str, Any]]:
-    """Run the seeded suite for one gravity preset: one record per case (see :func:`plan_case`)."""
+    """Run the seeded suite for one gravity preset: one record per case (see :func:`plan_case`).
+
+    ``overrides``: ScpConfig fields on top of :func:`make_planner`'s (e.g. :data:`TAIL_AIDS`)."""
     params = BoomParams.with_gravity(gravity)
-    planner = make_planner(params, model)
+    planner = make_planner(params, model, **overrides)
     pairs = sample_pairs(params, n, seed)
     it: Any = pairs
     if progress:
         from tqdm import tqdm
 
-        it = tqdm(pairs, desc=f"SCP {model} {gravity}", leave=False)
+        label = " tail aids" if overrides else ""
+        it = tqdm(pairs, desc=f"SCP {model} {gravity}{label}", leave=False)
     return [plan_case(planner, x0, xg) for x0, xg in it]
 
 
@@ -156,6 +174,7 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
         "rate": len(conv) / max(1, len(records)),
         "iterations": _dist([float(i) for i in iters]),
         "iterations_converged": _dist([float(r["iterations"]) for r in conv]),
+        "qp_solves": _dist([float(r.get("qp_solves", r["iterations"])) for r in records]),
         "time_s": _dist(times),
         "max_resim_error": max((r["resim_error"] for r in records), default=float("nan")),
         "statuses": {
@@ -191,28 +210,31 @@ def run(budget: str) -> list[Row]:
     small = budget == "small"
     n = 4 if small else 100
     rows: list[Row] = []
-    suites: dict[str, list[dict[str, Any]]] = {}
-    for g in GRAVITY_PRESETS:
-        recs = convergence_suite(g, n, seed=6, progress=not small)
-        suites[g] = recs
-        s = summarize(recs)
-        rows.append(
-            row(
-                "torque",
-                f"SCP lagrangian converged, {g} ({s['cases']} pairs)",
-                100 * s["rate"],
-                "%",
-                ">= 98 %",
-                s["rate"] >= 0.98,
-                iterations_median=s["iterations"]["median"],
-                iterations_max=s["iterations"]["max"],
-                time_median_s=s["time_s"]["median"],
-                time_p90_s=s["time_s"]["p90"],
+    configs: dict[str, dict[str, list[dict[str, Any]]]] = {"default": {}, "tail aids": {}}
+    for label, overrides in (("default", {}), ("tail aids", TAIL_AIDS)):
+        for g in GRAVITY_PRESETS:
+            recs = convergence_suite(g, n, seed=6, progress=not small, **overrides)
+            configs[label][g] = recs
+            s = summarize(recs)
+            suffix = "" if label == "default" else ", tail aids"
+            rows.append(
+                row(
+                    "torque",
+                    f"SCP lagrangian converged, {g} ({s['cases']} pairs{suffix})",
+                    100 * s["rate"],
+                    "%",
+                    ">= 98 %",
+                    s["rate"] >= 0.98,
+                    iterations_median=s["iterations"]["median"],
+                    iterations_max=s["iterations"]["max"],
+                    qp_solves_median=s["qp_solves"]["median"],
+                    time_median_s=s["time_s"]["median"],
+                    time_p90_s=s["time_s"]["p90"],
+                )
             )
-        )
     rows += _speed_rows(small)
     if not small:
-        write_results(suites, rows, _out_dir())
+        write_results(configs, rows, _out_dir())
     return rows
 
 
@@ -224,28 +246,36 @@ def _load_avg() -> float:
 def _speed_rows(small: bool) -> list[Row]:
     params = BoomParams.with_gravity("mars")
     x0, xg = paper_task(params)
-    planner = make_planner(params, "lagrangian")
-    times, iters = [], []
-    load0 = _load_avg()
-    for _ in range(3 if small else 15):
-        res = planner.plan(x0, xg)
-        times.append(res.solve_time)
-        iters.append(res.iterations)
-    t_fast = median(times)
-    rows = [
-        row(
-            "torque",
-            "SCP plan paper task, lagrangian mars (PIQP, built once)",
-            1e3 * t_fast,
-            "ms",
-            "<= 80 ms",
-            t_fast <= 0.080,
-            iterations=median([float(i) for i in iters]),
-            status=res.status,
-            min_ms=1e3 * min(times),
-            load_avg_1min=load0,
+    rows: list[Row] = []
+    t_fast = float("nan")
+    for label, overrides in (("", {}), (", tail aids", TAIL_AIDS)):
+        planner = make_planner(params, "lagrangian", **overrides)
+        times, iters = [], []
+        load0 = _load_avg()
+        for _ in range(3 if small else 15):
+            res = planner.plan(x0, xg)
+            times.append(res.solve_time)
+            iters.append(res.iterations)
+        t_med = median(times)
+        if not label:
+            t_fast, res_fast = t_med, res
+        rows.append(
+            row(
+                "torque",
+                f"SCP plan paper task, lagrangian mars (PIQP, built once{label})",
+                1e3 * t_med,
+                "ms",
+                "<= 80 ms",
+                t_med <= 0.080,
+                iterations=median([float(i) for i in iters]),
+                qp_solves=len(res.qp_times),
+                cost=res.cost,
+                status=res.status,
+                min_ms=1e3 * min(times),
+                load_avg_1min=load0,
+            )
         )
-    ]
+    res = res_fast
     slow = make_planner(params, "lagrangian", solver="cvxpy_rebuild")
     t0 = time.perf_counter()
     res_slow = slow.plan(x0, xg, max_iterations=2 if small else None)
@@ -323,45 +353,49 @@ def _mpc_rows(small: bool) -> list[Row]:
     ]
 
 
-def write_results(suites: dict[str, list[dict[str, Any]]], rows: list[Row], out: Path) -> None:
-    """Write torque.json (all records), torque.md (summary) and torque_hist.png into ``out``."""
+def write_results(configs: dict[str, dict[str, list[dict[str, Any]]]], rows: list[Row], out: Path) -> None:
+    """Write torque.json (all records), torque.md (summary) and torque_hist.png into ``out``.
+
+    ``configs``: planner configuration label (``default``, ``tail aids``) -> gravity -> case records.
+    """
     out.mkdir(parents=True, exist_ok=True)
-    summary = {g: summarize(r) for g, r in suites.items()}
+    summaries = {k: {g: summarize(r) for g, r in suites.items()} for k, suites in configs.items()}
     (out / "torque.json").write_text(
-        json.dumps({"summary": summary, "rows": rows, "cases": suites}, indent=1)
+        json.dumps({"summary": summaries, "rows": rows, "cases": configs}, indent=1)
     )
     lines = [
         "# Torque-model SCP: convergence suite and speed",
         "",
         f"Seeded suite (seed 6): random start/goal pairs holdable with {int(HOLD_MARGIN * 100)} % of the",
-        f"XL430 torques, `lagrangian` model, default torque-model SCP settings, <= {MAX_ITERATIONS}",
-        "iterations from the inverse-dynamics guess (a gravity-hold restart only gets what an early",
-        "failure left). Converged = status `converged` and open-loop re-simulation of the",
-        f"inputs within {RESIM_TOL * 100:g} cm of the planned end point.",
-        "Generated by `python scripts/benchmark.py --suites torque`.",
+        f"XL430 torques, `lagrangian` model, <= {MAX_ITERATIONS} SCP iterations (linearizations) from",
+        "the inverse-dynamics guess (a gravity-hold restart only gets what an early failure left).",
+        "Converged = status `converged` and open-loop re-simulation of the inputs within",
+        f"{RESIM_TOL * 100:g} cm of the planned end point. Two planner configurations on the same pairs:",
+        "`default` (the torque-model defaults of `ScpConfig`) and `tail aids` (`ScpConfig(tail_aids=True)`,",
+        "see below). Generated by `python scripts/benchmark.py --suites torque`.",
         "",
-        "| gravity | cases | converged | rate | iterations med / p90 / max | time (ms) med / p90 / max |",
-        "|---|---|---|---|---|---|",
+        "| config | gravity | cases | converged | rate | iterations med / p90 / max | QP solves med / max "
+        "| time (ms) med / p90 / max |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    for g, s in summary.items():
-        it, tm = s["iterations"], s["time_s"]
-        lines.append(
-            f"| {g} | {s['cases']} | {s['converged']} | {100 * s['rate']:.0f} % | "
-            f"{it['median']:.0f} / {it['p90']:.0f} / {it['max']:.0f} | "
-            f"{1e3 * tm['median']:.0f} / {1e3 * tm['p90']:.0f} / {1e3 * tm['max']:.0f} |"
-        )
-    lines += [
-        "",
-        "Statuses and iterations of the converged cases (median / p90 / max):",
-        "",
-    ]
-    for g, st in summary.items():
-        ic = st["iterations_converged"]
-        counts = ", ".join(f"{k} {v}" for k, v in st["statuses"].items())
-        lines.append(
-            f"- {g}: {counts}; converged in {ic['median']:.0f} / {ic['p90']:.0f} / {ic['max']:.0f} "
-            f"iterations; largest re-simulation error {100 * st['max_resim_error']:.2g} cm"
-        )
+    for k, summary in summaries.items():
+        for g, s in summary.items():
+            it, tm, qp = s["iterations"], s["time_s"], s["qp_solves"]
+            lines.append(
+                f"| {k} | {g} | {s['cases']} | {s['converged']} | {100 * s['rate']:.0f} % | "
+                f"{it['median']:.0f} / {it['p90']:.0f} / {it['max']:.0f} | "
+                f"{qp['median']:.0f} / {qp['max']:.0f} | "
+                f"{1e3 * tm['median']:.0f} / {1e3 * tm['p90']:.0f} / {1e3 * tm['max']:.0f} |"
+            )
+    lines += ["", "Statuses and iterations of the converged cases (median / p90 / max):", ""]
+    for k, summary in summaries.items():
+        for g, st in summary.items():
+            ic = st["iterations_converged"]
+            counts = ", ".join(f"{n} {v}" for n, v in st["statuses"].items())
+            lines.append(
+                f"- {k}, {g}: {counts}; converged in {ic['median']:.0f} / {ic['p90']:.0f} / {ic['max']:.0f} "
+                f"iterations; largest re-simulation error {100 * st['max_resim_error']:.2g} cm"
+            )
     lines += [
         "",
         "The planner (see `policies/scp.py`): single shooting with a TV-LQR closed-loop rollout per",
@@ -371,24 +405,50 @@ def write_results(suites: dict[str, list[dict[str, Any]]], rows: list[Row], out:
         "plan rides), the PSD part of the dynamics' Lagrangian curvature (from the last QP's duals) in the",
         "QP, and the SCvx stationarity stop (model predicts < 1e-4 J with the trust region inactive).",
         "",
+        "The default's unconverged earth cases had slow tails: the rollout of a QP step drifted off the",
+        "planned trajectory (up to 10 % of the step) so the limits the QP rode were not where the rollout",
+        "met them, rollouts of larger steps crossed the speed and joint limits by more than the fixed",
+        "1e-3 back-off (rejected every second iteration), plans riding the bending-moment limit saw their",
+        "rollouts cross it (ratio ~0.4 at radius ~0.02), and where the gravity-loaded path has negative",
+        "curvature the convex model was over-curved (ratio 1.7-2 at the maximum radius). The tail aids",
+        "answer each (all in `ScpConfig`): a second-order correction QP per iteration (the same",
+        "subproblem with the dynamics' affine term corrected by its solution's nonlinear defect, Nocedal",
+        "& Wright section 18.3), one backtracking halving of a rejected step (a rollout, no QP; Nocedal &",
+        "Yuan), the model's whole curvature scaled down to 1/2 while the ratio stays above 1.1 on",
+        "curvature-limited steps, the state limits' back-off set to twice the last rollout's tracking",
+        "error (1e-3 to 1e-2 of each half-range, a tube), and a back-off row per bending-moment row.",
+        "Measured on earth's 100 pairs while developing them (converged within 30 iterations), added one",
+        "at a time to the default's 86 %: correction QP 92 %, + backtracking 93 %, + curvature scaling",
+        "95 %, + tube back-off 96 %, + constraint back-off rows 97 %; leaving one out of the first four:",
+        "no correction QP 91 %, no backtracking 94 %, no curvature scaling 94 %. Tried and left out",
+        "(no gain or worse): extrapolating accepted steps along their direction (the rollouts ran into",
+        "limits), TV-LQR gains with Q = 100 I or from the QP solution's linearization, projecting the",
+        "stage block cost + curvature instead of the curvature alone, not growing the radius back to a",
+        "just-rejected one, scaling the tube with the radius, correction QPs only on large defects or",
+        "poor ratios. They are off by default because the correction QP doubles the",
+        "QPs of every plan (paper task: 8 instead of 4, see the speed rows); `iterations` counts",
+        "linearizations, the QP-solve column counts both QPs.",
+        "",
         "Cases that did not converge (generated): final trust radius, median SCvx ratio of the last five",
         "subproblems, and how much J fell over the last five accepted iterations (a slow tail: still",
-        "falling when the 30 iterations ran out).",
+        f"falling when the {MAX_ITERATIONS} iterations ran out).",
         "",
-        "| gravity | case | status | iterations | final radius | ratio (last 5) | J drop, last 5 |",
-        "|---|---|---|---|---|---|---|",
+        "| config | gravity | case | status | iterations | final radius | ratio (last 5) | J drop, last 5 |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    for g, recs in suites.items():
-        for i, r in enumerate(recs):
-            if r["converged"]:
-                continue
-            rat = r.get("last_ratios") or []
-            med = f"{float(np.median(rat)):.2f}" if rat else "-"
-            drop = r.get("cost_drop_last5", float("nan"))
-            rad = r.get("final_radius", float("nan"))
-            lines.append(
-                f"| {g} | {i} | {r['status']} | {r['iterations']} | {rad:.3g} | {med} | {100 * drop:.2f} % |"
-            )
+    for k, suites in configs.items():
+        for g, recs in suites.items():
+            for i, r in enumerate(recs):
+                if r["converged"]:
+                    continue
+                rat = r.get("last_ratios") or []
+                med = f"{float(np.median(rat)):.2f}" if rat else "-"
+                drop = r.get("cost_drop_last5", float("nan"))
+                rad = r.get("final_radius", float("nan"))
+                lines.append(
+                    f"| {k} | {g} | {i} | {r['status']} | {r['iterations']} | {rad:.3g} | {med} | "
+                    f"{100 * drop:.2f} % |"
+                )
     lines += [
         "",
         "Re-simulation is through the planner's own discretization (dt 0.1 s, 1 RK4 substep), where a",
@@ -401,25 +461,26 @@ def write_results(suites: dict[str, list[dict[str, Any]]], rows: list[Row], out:
     for r in rows:
         lines.append(f"| {r['name']} | {r['value']:.4g} | {r['unit']} | {r['target']} | {r['ok']} |")
     (out / "torque.md").write_text("\n".join(lines) + "\n")
-    _histogram(suites, out / "torque_hist.png")
+    _histogram(configs, out / "torque_hist.png")
 
 
-def _histogram(suites: dict[str, list[dict[str, Any]]], path: Path) -> None:
+def _histogram(configs: dict[str, dict[str, list[dict[str, Any]]]], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, axes = plt.subplots(len(configs), 2, figsize=(10, 3.4 * len(configs)), squeeze=False)
     bins = np.arange(0.5, MAX_ITERATIONS + 1.5)
-    for g, recs in suites.items():
-        axes[0].hist([r["iterations"] for r in recs], bins=bins, histtype="step", label=g, lw=1.5)
-        axes[1].hist([1e3 * r["solve_time"] for r in recs], bins=30, histtype="step", label=g, lw=1.5)
-    axes[0].set_xlabel("SCP iterations")
-    axes[1].set_xlabel("plan time (ms)")
-    for ax in axes:
-        ax.set_ylabel("cases")
-        ax.legend()
+    for row_axes, (k, suites) in zip(axes, configs.items(), strict=True):
+        for g, recs in suites.items():
+            row_axes[0].hist([r["iterations"] for r in recs], bins=bins, histtype="step", label=g, lw=1.5)
+            row_axes[1].hist([1e3 * r["solve_time"] for r in recs], bins=30, histtype="step", label=g, lw=1.5)
+        row_axes[0].set_xlabel(f"SCP iterations ({k})")
+        row_axes[1].set_xlabel(f"plan time (ms) ({k})")
+        for ax in row_axes:
+            ax.set_ylabel("cases")
+            ax.legend()
     fig.suptitle("Torque-model SCP (lagrangian) on the seeded suite")
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
