@@ -111,17 +111,97 @@ def test_joint_range_binds_and_changes_the_plan() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("aids", [False, True], ids=["default", "tail_aids"])
 @pytest.mark.parametrize("gravity", ["earth", "mars", "moon", "zero"])
-def test_convergence_slice_is_dynamically_feasible(gravity: str) -> None:
+def test_convergence_slice_is_dynamically_feasible(gravity: str, aids: bool) -> None:
     """Seeded slice of the suite: every converged plan re-simulates within 1 cm (see docs/results)."""
     import os
 
     n = 2 if os.environ.get("REACHBOOM_BUDGET", "full") == "small" else 10
     params = BoomParams.with_gravity(gravity)
-    planner = make_planner(params)
+    planner = make_planner(params, tail_aids=aids)
     recs = [plan_case(planner, x0, xg) for x0, xg in sample_pairs(params, n, seed=6)]
     for r in recs:
         if r["status"] == "converged":
             assert r["resim_error"] <= RESIM_TOL
             assert r["constraint_max"]["u_max"] <= 1e-9
     assert sum(r["converged"] for r in recs) >= n // 2
+
+
+EARTH = BoomParams.with_gravity("earth")
+
+
+def test_second_order_correction_puts_the_qp_plan_on_the_nonlinear_dynamics() -> None:
+    """The correction subproblem (same linearization, affine term + the first solution's defect) has a
+    much smaller one-step defect and closed-loop rollout gap than the first solution (second order)."""
+    x0, xg = sample_pairs(EARTH, 10, seed=6)[9]
+    planner = make_planner(EARTH)
+    planner._reset_plan_state()
+    xs, us = planner.inverse_dynamics_guess(x0, xg)
+    st, x1, u1, *_ = planner.solve_subproblem(x0, xg, xs, us, 0.05)
+    assert st == "solved"
+    d1 = planner.dynamics_defect(x1, u1)
+    gap1 = np.max(np.abs(planner.feedback_rollout(x1, u1, x0, planner._last_ab)[0] - x1))
+    st, x2, u2, *_ = planner.solve_subproblem(x0, xg, xs, us, 0.05, correction=-d1)
+    assert st == "solved"
+    gap2 = np.max(np.abs(planner.feedback_rollout(x2, u2, x0, planner._last_ab)[0] - x2))
+    assert np.max(np.abs(planner.dynamics_defect(x2, u2))) < 0.3 * np.max(np.abs(d1))
+    assert gap2 < 0.3 * gap1
+
+
+def test_tail_aids_converge_an_earth_tail_case_within_30_iterations() -> None:
+    """Suite case earth #9 (seed 6): the default plan rides the bending-moment and speed limits and
+    crawls (ratio ~0.4 at radius ~0.03, status max_iterations after 30 iterations, measured); with the
+    tail aids it converges in 15 iterations (30 QPs) to a plan that re-simulates within 1 cm and keeps
+    every limit (to the planner's clean tolerance)."""
+    from reachboom_gym.benchmarks.torque import MAX_ITERATIONS, TAIL_AIDS
+
+    x0, xg = sample_pairs(EARTH, 10, seed=6)[9]
+    planner = make_planner(EARTH, **TAIL_AIDS)
+    rec = plan_case(planner, x0, xg)
+    assert rec["converged"], rec["message"]
+    assert rec["iterations"] <= MAX_ITERATIONS
+    assert rec["qp_solves"] == 2 * rec["iterations"]  # each iteration solves the correction QP too
+    assert rec["resim_error"] <= RESIM_TOL
+    # within every limit up to the planner's "clean" tolerance (violations summed <= 1e-6 N = 1e-4)
+    assert max(rec["constraint_max"].values()) <= planner.config.virtual_control_tol * planner.config.N
+
+
+def test_tail_aids_keep_the_paper_task_optimum() -> None:
+    x0, xg = paper_task(MARS)
+    default = make_planner(MARS).plan(x0, xg)
+    aided = make_planner(MARS, tail_aids=True).plan(x0, xg)
+    assert default.success and aided.success
+    assert aided.cost == pytest.approx(default.cost, rel=1e-3)
+    assert len(aided.qp_times) == 2 * aided.iterations
+    assert max(aided.constraint_max.values()) <= 1e-6
+
+
+def test_tail_aid_settings_resolve_and_validate() -> None:
+    on = ScpConfig(dynamics="lagrangian", params=EARTH, u_max=EARTH.torque_max, tail_aids=True,
+                   constraints=(BendingMomentConstraint(EARTH),)).resolved()  # fmt: skip
+    assert on.second_order_correction and on.model_scaling and on.tube_backoff and on.constraint_backoff
+    assert on.backtracking == 1
+    off = ScpConfig(dynamics="lagrangian", params=EARTH, u_max=EARTH.torque_max).resolved()
+    assert not (
+        off.second_order_correction or off.model_scaling or off.tube_backoff or off.constraint_backoff
+    )
+    assert off.backtracking == 0
+    one = ScpConfig(dynamics="lagrangian", params=EARTH, u_max=EARTH.torque_max, backtracking=2).resolved()
+    assert one.backtracking == 2 and not one.second_order_correction
+    # the aids need the adaptive single-shooting loop and a fast-path solver
+    for kw in ({"dynamics": "accel"}, {"solver": "cvxpy"}, {"feedback_rollout": False}):
+        cfg = ScpConfig(**{"dynamics": "lagrangian", "u_max": EARTH.torque_max, "tail_aids": True, **kw})
+        r = cfg.resolved()
+        assert not (r.second_order_correction or r.model_scaling or r.tube_backoff or r.backtracking)
+    bads: list[dict[str, float]] = [
+        {"backtracking": -1},
+        {"backtracking": 1.5},
+        {"model_scale_min": 0.0},
+        {"model_scale_min": 2.0},
+        {"tube_backoff_max": -1e-3},
+        {"constraint_backoff_max": np.nan},
+    ]
+    for bad in bads:
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            ScpConfig(dynamics="lagrangian", **bad)
