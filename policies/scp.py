@@ -35,6 +35,12 @@ the loop stops at SCvx stationarity (``stationarity_tol``: the model, its trust 
 predicts almost no decrease) and the accepted iterate lies within every true limit. The per-iteration
 record of the adaptive loop (radius, ratio, J, predicted and actual decrease, rollout gap) is kept
 in ``SCPPlanner.last_trace`` for diagnosis.
+
+Tail aids (``ScpConfig(tail_aids=True)``, off by default; each also a field of its own): a
+second-order correction QP per iteration, backtracking along a rejected step, scaling of an
+over-curved model, a tube back-off of the state limits by the rollouts' tracking error and back-off rows
+for the extra constraints. On the seeded earth suite they take the share converged within 30
+iterations from 86 % to 97 %, at twice the QPs per plan (see ``ScpConfig`` and docs/results/torque.md).
 """
 
 from __future__ import annotations
@@ -438,7 +444,8 @@ class ScpResult:
         states: planned states (N+1, 6) (the last accepted iterate; the initial guess if none).
         inputs: planned inputs (N, 3).
         costs: the paper's J of each accepted iterate, one per iteration.
-        iterations: convex subproblems solved.
+        iterations: SCP iterations (linearizations; one convex subproblem each, two with
+            ``second_order_correction``: ``qp_times`` has one entry per QP solved).
         solve_time: wall time of the whole plan, s.
         constraint_max: name -> largest value of that constraint over the trajectory (<= 0 safe),
             evaluated on the nonlinear functions at the returned plan; includes ``u_max``,
