@@ -35,6 +35,12 @@ the loop stops at SCvx stationarity (``stationarity_tol``: the model, its trust 
 predicts almost no decrease) and the accepted iterate lies within every true limit. The per-iteration
 record of the adaptive loop (radius, ratio, J, predicted and actual decrease, rollout gap) is kept
 in ``SCPPlanner.last_trace`` for diagnosis.
+
+Tail aids (``ScpConfig(tail_aids=True)``, off by default; each also a field of its own): a
+second-order correction QP per iteration, backtracking along a rejected step, scaling of an
+over-curved model, a tube back-off of the state limits by the rollouts' tracking error and back-off rows
+for the extra constraints. On the seeded earth suite they take the share converged within 30
+iterations from 86 % to 97 %, at twice the QPs per plan (see ``ScpConfig`` and docs/results/torque.md).
 """
 
 from __future__ import annotations
@@ -190,6 +196,42 @@ class ScpConfig:
         curvature_high: when the model's own curvature (not the trust region) limited an accepted step
             and its ratio exceeded this, the model is over-curved (the PSD projection drops negative
             curvature): the second-order term's scale halves; it doubles back (up to 1) below rho2.
+        tail_aids: the default of the five SCvx tail aids below (each ``None`` field takes it; they only
+            act in ``adaptive`` mode with ``feedback_rollout`` and a fast-path solver). Measured on the
+            seeded 100-pair suite of :mod:`reachboom_gym.benchmarks.torque` (earth, <= 30 iterations):
+            86 % converged without, 97 % with all five (mars 99 -> 100 %, moon and zero 100 %); the
+            paper task's plan then takes 8 QPs instead of 4 (~120 vs ~72 ms), over the 80 ms target, so
+            the default stays off (see docs/results/torque.md).
+        second_order_correction: after each subproblem, re-solve it once with the dynamics rows' affine
+            term corrected by the nonlinear defect of its solution, c_k + f_d(x*_k, u*_k) - x*_{k+1}
+            (everything else as in the first solve), and roll out that solution: the second-order
+            correction step of SQP (Nocedal & Wright, Numerical Optimization, section 18.3). The
+            linearized trajectory then lies on the nonlinear one to second order, so the limits the QP
+            rides are where the rollout meets them (without it a rollout drifted up to 10 % of the step
+            off its plan and the ratio test saw a different trajectory; earth 86 -> 92 % alone). Costs a
+            second QP per iteration (``ScpResult.qp_times`` lists both; ``iterations`` counts SCP
+            iterations, i.e. linearizations).
+        backtracking: on a rejected step, try up to this many halvings of the step along the same
+            direction (closed-loop rollouts with the step's gains, no new QP) and accept the first whose
+            merit decrease is >= rho1 times alpha times the predicted one (Nocedal & Yuan's combination of
+            trust region and line search); the radius becomes that shorter step. None -> 1 with
+            ``tail_aids``, else 0.
+        model_scaling, model_scale_min: once the second-order term's scale is below ``model_scale_min``
+            and steps that the model's own curvature limited still see ratio > ``curvature_high``, scale
+            the whole model curvature (the cost's Gauss-Newton part too; its gradient stays exact) by
+            halves down to ``model_scale_min``, doubling back below rho2 (Levenberg-Marquardt style, in
+            the other direction: the convex model cannot hold the negative curvature the gravity-loaded
+            path has, and the ratio sat at 1.7-2 with the radius at its maximum).
+        tube_backoff, tube_backoff_max: the QP's state limits back off by twice the last rollout's
+            tracking error (between ``rollout_margin`` and ``tube_backoff_max`` of each half-range; a
+            constraint tightening by the expected tracking error, as in tube MPC) instead of the fixed
+            ``rollout_margin``: rollouts of large steps left the speed and joint limits by more than the
+            fixed back-off and were rejected for it every second iteration.
+        constraint_backoff, constraint_backoff_max: the extra constraints (the bending moment) get a
+            second row each, backed off by twice the last rollout's change of g (at most
+            ``constraint_backoff_max``, the constraint's units) and charged at ``margin_weight`` in the QP
+            and merit alike (as the state limits' back-off rows): a plan riding the moment limit no longer
+            sees its rollout cross it (ratio stuck near 0.4 at radius ~0.02). Not with the cvxpy solvers.
         stop_when_exact: for ``accel`` without extra constraints (an exactly linear problem), also stop
             as soon as the trust region is inactive at the subproblem's solution: that solution then
             satisfies the KKT conditions of the whole problem, so it is the optimum (interior-point
@@ -241,6 +283,15 @@ class ScpConfig:
     feedback_q: tuple[float, ...] | None = None
     second_order: bool | None = None
     curvature_high: float = 1.1
+    tail_aids: bool = False
+    second_order_correction: bool | None = None
+    backtracking: int | None = None
+    model_scaling: bool | None = None
+    model_scale_min: float = 0.5
+    tube_backoff: bool | None = None
+    tube_backoff_max: float = 1e-2
+    constraint_backoff: bool | None = None
+    constraint_backoff_max: float = 0.05
     limit_margin: float = 1e-6
     stop_when_exact: bool = True
 
@@ -283,6 +334,14 @@ class ScpConfig:
         for name in ("rollout_margin", "rollout_margin_min"):
             if not (0.0 <= getattr(self, name) < 0.1):
                 raise ValueError(f"{name} must be in [0, 0.1), got {getattr(self, name)!r}")
+        bt = self.backtracking
+        if bt is not None and (int(bt) != bt or bt < 0):
+            raise ValueError(f"backtracking must be an integer >= 0 (or None), got {bt!r}")
+        if not (0.0 < self.model_scale_min <= 1.0):
+            raise ValueError(f"model_scale_min must be in (0, 1], got {self.model_scale_min!r}")
+        for name in ("tube_backoff_max", "constraint_backoff_max"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)!r}")
         if not (np.isfinite(self.stationarity_tol) and self.stationarity_tol >= 0):
             raise ValueError(f"stationarity_tol must be finite and >= 0, got {self.stationarity_tol!r}")
         if self.feedback_q is not None:
@@ -324,14 +383,26 @@ class ScpConfig:
         fb = t if self.feedback_rollout is None else self.feedback_rollout
         vc = t if self.virtual_control is None else self.virtual_control
         vcw = self.virtual_control_weight or (1e3 if fb else 10.0)
+        tr = self.trust_region or ("adaptive" if t else "fixed")
+        can = bool(fb and tr == "adaptive" and self.solver in QP_SOLVERS)  # where the tail aids act
+        soft = bool((fb and vc) if self.soft_state_bounds is None else self.soft_state_bounds)
+
+        def aid(v: bool | None) -> bool:
+            return bool(self.tail_aids if v is None else v) and can
+
         return replace(
             self,
+            second_order_correction=aid(self.second_order_correction),
+            backtracking=int(self.backtracking if self.backtracking is not None else self.tail_aids) * can,
+            model_scaling=aid(self.model_scaling),
+            tube_backoff=aid(self.tube_backoff) and soft,
+            constraint_backoff=aid(self.constraint_backoff) and soft and bool(self.constraints),
             virtual_control_weight=vcw,
             slack_weight=self.slack_weight or (10.0 if fb else None),
             feedback_q=self.feedback_q
             if self.feedback_q is not None
             else ((1.0,) * 6 if fb and t else self.Q),
-            trust_region=self.trust_region or ("adaptive" if t else "fixed"),
+            trust_region=tr,
             speed_limits=t if self.speed_limits is None else self.speed_limits,
             virtual_control=t if self.virtual_control is None else self.virtual_control,
             initial_guess=self.initial_guess or ("inverse_dynamics" if t else "rollout"),
@@ -339,7 +410,7 @@ class ScpConfig:
             final_rollout=t if self.final_rollout is None else self.final_rollout,
             second_order=bool(fb if self.second_order is None else self.second_order)
             and self.solver == "piqp",
-            soft_state_bounds=bool((fb and vc) if self.soft_state_bounds is None else self.soft_state_bounds),
+            soft_state_bounds=soft,
             solver_eps=self.solver_eps or (1e-6 if self.solver == "osqp" else 1e-9),
         )
 
@@ -373,7 +444,8 @@ class ScpResult:
         states: planned states (N+1, 6) (the last accepted iterate; the initial guess if none).
         inputs: planned inputs (N, 3).
         costs: the paper's J of each accepted iterate, one per iteration.
-        iterations: convex subproblems solved.
+        iterations: SCP iterations (linearizations; one convex subproblem each, two with
+            ``second_order_correction``: ``qp_times`` has one entry per QP solved).
         solve_time: wall time of the whole plan, s.
         constraint_max: name -> largest value of that constraint over the trajectory (<= 0 safe),
             evaluated on the nonlinear functions at the returned plan; includes ``u_max``,
@@ -460,9 +532,14 @@ class SCPPlanner:
         self.last_qp_solution: FloatArray | None = None
         self.last_trace: list[dict[str, float]] = []
         self._hess_scale = 1.0  # adaptive scale of the second-order term within one plan call
+        self._model_scale = 1.0  # adaptive scale of the whole model curvature (``model_scaling``)
         self._slack_weight = float(c.slack_weight or c.virtual_control_weight or 10.0)
         self._lam_s = self._slack_weight  # raised within a plan call if a limit stays violated
         self._vc_weight = float(c.virtual_control_weight or 10.0)
+        self._sub_cache: tuple[FloatArray, ...] | None = None  # the last subproblem's linearization
+        self._hess_cache: FloatArray | None = None
+        self._g_backoff: FloatArray | None = None  # back-off of the extra constraints (constraint_backoff)
+        self._g_backoff_next: FloatArray | None = None
 
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> SCPPlanner:
@@ -589,8 +666,14 @@ class SCPPlanner:
         Returns states (N+1, 6) and the applied inputs (N, 3) (clipped to u_max); re-simulating those
         inputs with :func:`reachboom_gym.model.rollout` reproduces the states exactly.
         """
-        c = self.config
         a, b = ab if ab is not None else self._linearize(xs, us)[:2]
+        gains = self._tvlqr_gains(a, b)
+        self._last_gains = gains
+        return self._closed_loop(xs, us, gains, x0)
+
+    def _tvlqr_gains(self, a: FloatArray, b: FloatArray) -> FloatArray:
+        """TV-LQR gains (N, 3, 6) of the feedback rollouts for A (N, 6, 6), B (N, 6, 3) (P, feedback_q, R)."""
+        c = self.config
         s = np.diag(self._p)
         r = np.diag(self._r)
         q_fb = np.diag(np.asarray(c.feedback_q if c.feedback_q is not None else c.Q, dtype=float))
@@ -600,6 +683,110 @@ class SCPPlanner:
             gains[k] = -np.linalg.solve(r + bs @ b[k], bs @ a[k])
             s = q_fb + a[k].T @ s @ (a[k] + b[k] @ gains[k])
             s = 0.5 * (s + s.T)
+        return gains
+
+    def _move_backoffs(self, polishing: bool, gap_acc: float, gap: float | None) -> bool:
+        """Before a subproblem: polishing sets the back-off from the accepted iterate's tracking error
+        ``gap_acc``; else (``gap`` not None) the tail aids' back-offs follow the last rollout's ``gap``.
+        True if a back-off changed."""
+        if polishing:
+            self._set_backoff(gap_acc)
+            return True
+        return gap is not None and self._update_backoffs(gap)
+
+    def _update_backoffs(self, gap: float) -> bool:
+        """Move the back-offs to the last rollout's tracking error ``gap`` (``tube_backoff``,
+        ``constraint_backoff``); True if one changed (the merit's back-off bands then moved too)."""
+        c = self.config
+        changed = False
+        if self._g_backoff is not None and self._g_backoff_next is not None:
+            if not np.array_equal(self._g_backoff, self._g_backoff_next):
+                self._g_backoff, changed = self._g_backoff_next, True
+        if c.tube_backoff:
+            b = np.clip(2.0 * gap, c.rollout_margin * self._half, c.tube_backoff_max * self._half)
+            if not np.array_equal(b, self._b_used):
+                self._b_used, changed = b, True
+                lo, hi = self._xlim
+                self._xmin = np.where(self._finite, lo + b, lo)
+                self._xmax = np.where(self._finite, hi - b, hi)
+        return changed
+
+    def _measure_constraint_gap(self, xq: FloatArray, uq: FloatArray, xr: FloatArray, ur: FloatArray) -> None:
+        """``constraint_backoff``: the next back-off of each extra constraint row, twice the largest
+        change of g between the subproblem's solution (xq, uq) and its rollout (xr, ur), capped."""
+        if self._g_backoff is None or not np.all(np.isfinite(xr)):
+            return
+        err = np.max(np.abs(self._eval_constraints(xr, ur)[0] - self._eval_constraints(xq, uq)[0]), axis=0)
+        self._g_backoff_next = np.minimum(2.0 * err, self.config.constraint_backoff_max)
+
+    def _m_extra(self) -> int:
+        """Rows per stage of the extra constraints (one evaluation on a dummy trajectory, cached)."""
+        if self._m_rows is None:
+            n = self.config.N
+            xs = np.full((n + 1, 6), 0.1)
+            self._m_rows = int(self._eval_constraints(xs, np.zeros((n, 3)))[0].shape[1])
+        return self._m_rows
+
+    def _corrected(
+        self,
+        x0: FloatArray,
+        x_goal: FloatArray,
+        old: tuple[FloatArray, FloatArray],
+        sol: tuple[FloatArray, FloatArray, float],
+        radius: float,
+        qp_times: list[float],
+    ) -> tuple[FloatArray, FloatArray, float]:
+        """With ``second_order_correction``, the second-order correction of the subproblem solution
+        ``sol`` (states, inputs, |v|_1) about the iterate ``old``: the same subproblem with the dynamics'
+        affine term corrected by sol's nonlinear defect (its QP time is appended to ``qp_times``). The
+        first solution is kept if the correction is off or its solve fails."""
+        if not self.config.second_order_correction:
+            return sol
+        xn, un, _ = sol
+        st, xc, uc, _, vc, t = self.solve_subproblem(
+            x0, x_goal, old[0], old[1], radius, correction=-self.dynamics_defect(xn, un)
+        )
+        qp_times.append(t)
+        return (xc, uc, vc) if st == "solved" else sol
+
+    def _backtrack(
+        self,
+        old: tuple[FloatArray, FloatArray],
+        qp: tuple[FloatArray, FloatArray],
+        j_pen: float,
+        predicted: float,
+        x0: FloatArray,
+        x_goal: FloatArray,
+    ) -> tuple[FloatArray, FloatArray, float, float, float, float] | None:
+        """Backtracking along a rejected subproblem step (``backtracking``; Nocedal & Yuan 1998).
+
+        The reference moves alpha = 1/2, 1/4, ... of the way from the iterate ``old`` to the
+        subproblem's solution ``qp`` and is closed-loop rolled out with the step's TV-LQR gains (no new
+        subproblem). The first alpha whose merit decrease is at least ``rho1`` times alpha times the
+        model's predicted decrease (by convexity the model predicts at least that much for the shorter
+        step) is taken: states, inputs, merit, gap, alpha and that ratio; None if none qualifies.
+        """
+        c = self.config
+        xs, us = old
+        dx, du = qp[0] - xs, qp[1] - us
+        alpha = 1.0
+        for _ in range(int(c.backtracking or 0)):
+            alpha *= 0.5
+            xt = xs + alpha * dx
+            ut = np.clip(us + alpha * du, -self._ubound, self._ubound)
+            with np.errstate(all="ignore"):
+                xe, ue = self._closed_loop(xt, ut, self._last_gains, x0)
+            je = self._penalized_cost(xe, ue, x_goal)
+            ratio = (j_pen - je) / (alpha * predicted) if predicted > 0 else -np.inf
+            if np.isfinite(ratio) and ratio >= c.rho1:
+                return xe, ue, je, float(np.max(np.abs(xe - xt))), alpha, float(ratio)
+        return None
+
+    def _closed_loop(
+        self, xs: FloatArray, us: FloatArray, gains: FloatArray, x0: FloatArray | None
+    ) -> tuple[FloatArray, FloatArray]:
+        """The clipped TV-feedback nonlinear rollout about (xs, us) with given gains (N, 3, 6)."""
+        c = self.config
         lo, hi = np.asarray(c.params.q_min), np.asarray(c.params.q_max)
         span = hi - lo  # diverged far outside the joint ranges: stop integrating (NaN from there on)
         return closed_loop_rollout(
@@ -673,6 +860,8 @@ class SCPPlanner:
         if self.config.constraints:
             g = self._eval_constraints(xs, us)[0]
             j += lam_s * float(np.sum(np.maximum(g, 0.0)))
+            if self._g_backoff is not None:  # the back-off band of the extra constraints (small weight)
+                j += self.config.margin_weight * float(np.sum(np.maximum(g + self._g_backoff, 0.0)))
         if self.config.soft_state_bounds:  # exactly what the subproblem's soft rows charge
             v_true, v_qp = self._bound_violations(xs)
             j += lam_s * v_true + self.config.margin_weight * v_qp
@@ -782,7 +971,10 @@ class SCPPlanner:
     def _reset_plan_state(self) -> None:
         """Per-call state of :meth:`plan`: trace, curvature scale, multipliers, back-off, slack weight."""
         self.last_trace = []
+        self._g_backoff = np.zeros(self._m_extra()) if self.config.constraint_backoff else None
+        self._g_backoff_next = None
         self._hess_scale = 1.0
+        self._model_scale = 1.0
         if isinstance(self._qp, _BlockHessianQP):
             self._qp.last_y = None  # the previous plan's multipliers belong to another problem
         if self.config.soft_state_bounds:
@@ -835,9 +1027,15 @@ class SCPPlanner:
         if c.second_order and step_tr < (1.0 - 1e-3) * radius:  # the model's own curvature limited the
             # step: fit the curvature scale to the ratio (over-curved -> ratio > 1)
             if ratio > c.curvature_high:
-                self._hess_scale *= 0.5
+                if c.model_scaling and self._hess_scale < c.model_scale_min:
+                    self._model_scale = max(0.5 * self._model_scale, c.model_scale_min)
+                else:
+                    self._hess_scale *= 0.5
             elif ratio < c.rho2:
-                self._hess_scale = min(1.0, 2.0 * self._hess_scale)
+                if self._model_scale < 1.0:
+                    self._model_scale = min(1.0, 2.0 * self._model_scale)
+                else:
+                    self._hess_scale = min(1.0, 2.0 * self._hess_scale)
         if ratio < c.rho1:
             return max(radius * c.trust_shrink, c.trust_radius_min)
         if ratio >= c.rho2:
@@ -925,6 +1123,80 @@ class SCPPlanner:
             return 1.0
         return mass_diagonal(xs[:-1, :3], c.params, c.dynamics) / c.dt
 
+    def _linear_model(
+        self, xs: FloatArray, us: FloatArray, correction: FloatArray | None
+    ) -> tuple[FloatArray, ...]:
+        """Linearization about (xs, us): A (N, 6, 6), B (N, 6, 3), c (N, 6) of the dynamics and the
+        constraint rows g, Gx, Gu (N+1, m, .) (extra constraints, their back-off copies, the soft state
+        limits). With ``correction`` (N, 6): the previous call's, with c + correction (no re-evaluation)."""
+        c = self.config
+        if correction is not None and self._sub_cache is not None:
+            a, b, cc, g, gx, gu = self._sub_cache
+            self._last_ab = (a, b)
+            return a, b, cc + correction, g, gx, gu
+        a, b, cc = self._linearize(xs, us)
+        g, gx, gu = self._eval_constraints(xs, us)
+        if self._g_backoff is not None:  # the same rows backed off (charged at margin_weight)
+            g, gx, gu = (
+                np.concatenate((g, g + self._g_backoff), 1),
+                np.concatenate((gx, gx), 1),
+                np.concatenate((gu, gu), 1),
+            )
+        if c.soft_state_bounds:
+            gb, gbx, gbu = self._soft_bound_rows(xs)
+            g, gx, gu = np.concatenate((g, gb), 1), np.concatenate((gx, gbx), 1), np.concatenate((gu, gbu), 1)
+        self._sub_cache = (a, b, cc, g, gx, gu)
+        self._hess_cache = None
+        self._last_ab = (a, b)
+        return a, b, cc, g, gx, gu
+
+    def _set_qp_cost(
+        self,
+        qp: SparseScpQP,
+        xs: FloatArray,
+        us: FloatArray,
+        x_goal: FloatArray,
+        a: FloatArray,
+        h: FloatArray,
+        reuse: bool,
+    ) -> FloatArray | None:
+        """Write the QP's Hessian and linear term h (n,) (penalties already in h) about the iterate:
+        the cost's exact Hessian (scaled by ``model_scaling``'s factor, its gradient kept exact) plus the
+        second-order blocks (``reuse``: the previous call's blocks). Returns the blocks (N, 9, 9) or None."""
+        hd = self._hdiag.copy()
+        hd[: qp.nx] = 2 * self._wcur.ravel()
+        sig = self._model_scale
+        if sig < 1.0:  # the cost's curvature scaled by sig, its gradient at the iterate kept exact
+            h[: qp.nx] += (1.0 - sig) * hd[: qp.nx] * (xs - x_goal).ravel()
+            h[qp.iu : qp.iu + qp.nu] += (1.0 - sig) * hd[qp.iu : qp.iu + qp.nu] * us.ravel()
+            hd[: qp.iu + qp.nu] *= sig
+        if not isinstance(qp, _BlockHessianQP):
+            qp.set_cost(hd, h)
+            return None
+        if not reuse or self._hess_cache is None:
+            self._hess_cache = self._hess_scale * self._lagrangian_hessian(xs, us, a, x_goal)
+        hess = sig * self._hess_cache
+        zbar = np.concatenate((xs[:-1] - x_goal, us), axis=1)  # (N, 9), QP coordinates
+        hz = np.einsum("kij,kj->ki", hess, zbar)
+        h[: qp.nx - 6] -= hz[:, :6].ravel()
+        h[qp.iu : qp.iu + qp.nu] -= hz[:, 6:].ravel()
+        qp.set_block_cost(hd, hess, h)
+        return hess
+
+    def _curvature_terms(
+        self, xs: FloatArray, us: FloatArray, xn: FloatArray, un: FloatArray, hess: FloatArray | None
+    ) -> float:
+        """What the QP's model adds to J + penalties at its solution (xn, un) for a step from (xs, us):
+        the second-order blocks' term, minus the cost curvature ``model_scaling`` took out."""
+        out = 0.0
+        if hess is not None:
+            dz = np.concatenate((xn[:-1] - xs[:-1], un - us), axis=1)
+            out += 0.5 * float(np.einsum("ki,kij,kj->", dz, hess, dz))
+        if self._model_scale < 1.0:
+            dx, du = xn - xs, un - us
+            out -= (1.0 - self._model_scale) * float(np.sum(self._wcur * dx**2) + np.sum(self._r * du**2))
+        return out
+
     def solve_subproblem(
         self,
         x0: FloatArray,
@@ -933,20 +1205,19 @@ class SCPPlanner:
         us: FloatArray,
         radius: float,
         weight: float | None = None,
+        correction: FloatArray | None = None,
     ) -> tuple[str, FloatArray, FloatArray, float, float, float]:
         """Solve one convex subproblem about (xs, us): status, x (N+1, 6), u (N, 3), L, |v|_1, time.
 
         ``weight``: virtual-control / slack penalty of this solve (None: ``virtual_control_weight``).
+        ``correction``: (N, 6) added to the dynamics rows' affine term, everything else (linearization,
+        constraint rows, curvature blocks) as in the previous call about the same iterate: the
+        second-order correction subproblem (see ``second_order_correction``).
         """
         c = self.config
         lam = self._vc_weight if weight is None else float(weight)
         lam_s = self._lam_s if weight is None else float(weight)
-        a, b, cc = self._linearize(xs, us)
-        self._last_ab = (a, b)
-        g, gx, gu = self._eval_constraints(xs, us)
-        if c.soft_state_bounds:
-            gb, gbx, gbu = self._soft_bound_rows(xs)
-            g, gx, gu = np.concatenate((g, gb), 1), np.concatenate((gx, gbx), 1), np.concatenate((gu, gbu), 1)
+        a, b, cc, g, gx, gu = self._linear_model(xs, us, correction)
         m = g.shape[1]
         ue = np.vstack((us, us[-1:]))
         rhs = -g + np.einsum("kmi,ki->km", gx, xs) + np.einsum("kmi,ki->km", gu, ue)
@@ -979,18 +1250,10 @@ class SCPPlanner:
                 h[qp.is_ :] = lam_s
                 if c.soft_state_bounds and weight is None:  # the backed-off limits' rows (the last 6)
                     h[qp.is_ :].reshape(c.N + 1, m)[:, m - 6 :] = c.margin_weight
-            hd = self._hdiag.copy()
-            hd[: qp.nx] = 2 * self._wcur.ravel()
-            if isinstance(qp, _BlockHessianQP):
-                hess = self._hess_scale * self._lagrangian_hessian(xs, us, a, x_goal)
-                zbar = np.concatenate((xs[:-1] - x_goal, us), axis=1)  # (N, 9), QP coordinates
-                hz = np.einsum("kij,kj->ki", hess, zbar)
-                h[: qp.nx - 6] -= hz[:, :6].ravel()
-                h[qp.iu : qp.iu + qp.nu] -= hz[:, 6:].ravel()
-                qp.set_block_cost(hd, hess, h)
-            else:
-                hess = None
-                qp.set_cost(hd, h)
+                    if self._g_backoff is not None:
+                        mc = self._g_backoff.size
+                        h[qp.is_ :].reshape(c.N + 1, m)[:, mc : 2 * mc] = c.margin_weight
+            hess = self._set_qp_cost(qp, xs, us, x_goal, a, h, reuse=correction is not None)
             qp.set_bounds(lo - shift, hi - shift)
             warm = self.last_qp_solution if c.solver == "osqp" else None
             sol = qp.solve(warm if warm is not None and warm.shape == (qp.n,) else None)
@@ -1005,14 +1268,16 @@ class SCPPlanner:
             penalty = lam * v_sum + float(h[qp.is_ :] @ sl)
             if c.soft_state_bounds and qp.ns:  # inside the true limits is clean: not the margin rows
                 sl = sl.reshape(c.N + 1, m)[:, : m - 6]
+                if self._g_backoff is not None:
+                    mc = self._g_backoff.size
+                    sl = np.concatenate((sl[:, :mc], sl[:, 2 * mc :]), axis=1)
             vn = v_sum + float(np.sum(sl))
         if st != "solved":
             return st, xs, us, float("nan"), float("nan"), t
         xn[0] = x0  # pinned by an equality; remove the solver's round-off
         lin = self._cost(xn, un, x_goal) + penalty
-        if c.solver not in ("cvxpy", "cvxpy_rebuild") and hess is not None:
-            dz = np.concatenate((xn[:-1] - xs[:-1], un - us), axis=1)
-            lin += 0.5 * float(np.einsum("ki,kij,kj->", dz, hess, dz))  # the model's curvature term
+        if c.solver not in ("cvxpy", "cvxpy_rebuild"):
+            lin += self._curvature_terms(xs, us, xn, un, hess)
         return st, xn, un, lin, vn, t
 
     def _plan_args(
@@ -1137,9 +1402,8 @@ class SCPPlanner:
             it += 1
             radii.append(radius)
             r_used = radius
-            if polishing:
-                self._set_backoff(gap_acc)  # the merit changes with it: re-evaluate the iterate's
-                j_pen = self._penalized_cost(xs, us, x_goal)
+            if self._move_backoffs(polishing, gap_acc, gap if adaptive and it > 1 else None):
+                j_pen = self._penalized_cost(xs, us, x_goal)  # the merit's back-off bands moved with them
             st, xn, un, lin, vn, t = self.solve_subproblem(x0, x_goal, xs, us, radius)
             qp_times.append(t)
             if st != "solved":
@@ -1147,7 +1411,9 @@ class SCPPlanner:
                 message = f"subproblem {it} {st} (trust radius {radius:g})"
                 break
             step_tr = self._trust_step(xs, us, xn, un)
-            xn, un, gap = self._feasible_candidate(xn, un, x0)
+            xq, uq, vn = self._corrected(x0, x_goal, (xs, us), (xn, un, vn), radius, qp_times)
+            xn, un, gap = self._feasible_candidate(xq, uq, x0)
+            self._measure_constraint_gap(xq, uq, xn, un)
             step = max(float(np.max(np.abs(xn - xs))), float(np.max(np.abs(un - us))))
             j_new = self._cost(xn, un, x_goal)
             if adaptive:
@@ -1159,6 +1425,18 @@ class SCPPlanner:
                      "predicted": predicted, "actual": j_pen - j_pen_new, "v": vn, "step": step, "gap": gap}
                 )  # fmt: skip
                 radius = self._next_radius(ratio, radius, step_tr)
+                bt = (
+                    self._backtrack((xs, us), (xq, uq), j_pen, predicted, x0, x_goal)
+                    if ratio < c.rho0
+                    else None
+                )
+                if bt is not None:  # a shorter step along the same direction: accepted
+                    xn, un, j_pen_new, gap, alpha, ratio = bt
+                    radius = max(alpha * step_tr, c.trust_radius_min)
+                    j_new = self._cost(xn, un, x_goal)
+                    step = max(float(np.max(np.abs(xn - xs))), float(np.max(np.abs(un - us))))
+                    self.last_trace[-1].update(j=j_new, j_pen=j_pen_new, actual=j_pen - j_pen_new,
+                                               alpha=alpha, ratio=ratio)  # fmt: skip
                 if ratio < c.rho0:  # rejected
                     if radius < c.trust_radius_min:
                         status, message = "failed", f"trust region collapsed below {c.trust_radius_min:g}"
