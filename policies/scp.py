@@ -36,11 +36,13 @@ predicts almost no decrease) and the accepted iterate lies within every true lim
 record of the adaptive loop (radius, ratio, J, predicted and actual decrease, rollout gap) is kept
 in ``SCPPlanner.last_trace`` for diagnosis.
 
-Tail aids (``ScpConfig(tail_aids=True)``, off by default; each also a field of its own): a
-second-order correction QP per iteration, backtracking along a rejected step, scaling of an
-over-curved model, a tube back-off of the state limits by the rollouts' tracking error and back-off rows
-for the extra constraints. On the seeded earth suite they take the share converged within 30
-iterations from 86 % to 97 %, at twice the QPs per plan (see ``ScpConfig`` and docs/results/torque.md).
+Tail aids (``ScpConfig.tail_aids``, on by default for the torque models; each also a field of its
+own): a second-order correction QP per iteration and a tube back-off of the state limits by the
+rollouts' tracking error (both from iteration 6 on, ``tail_aids_after``), backtracking along a rejected
+step, a rejected step's radius from the quadratic interpolation of the merit along it, scaling of an
+over-curved model and back-off rows for the extra constraints. On the seeded earth suite they take
+the share converged within 30 iterations from 86 % to 99 %, and the paper task (4 iterations) does
+not pay for them (see ``ScpConfig`` and docs/results/torque.md).
 """
 
 from __future__ import annotations
@@ -196,12 +198,20 @@ class ScpConfig:
         curvature_high: when the model's own curvature (not the trust region) limited an accepted step
             and its ratio exceeded this, the model is over-curved (the PSD projection drops negative
             curvature): the second-order term's scale halves; it doubles back (up to 1) below rho2.
-        tail_aids: the default of the five SCvx tail aids below (each ``None`` field takes it; they only
-            act in ``adaptive`` mode with ``feedback_rollout`` and a fast-path solver). Measured on the
-            seeded 100-pair suite of :mod:`reachboom_gym.benchmarks.torque` (earth, <= 30 iterations):
-            86 % converged without, 97 % with all five (mars 99 -> 100 %, moon and zero 100 %); the
-            paper task's plan then takes 8 QPs instead of 4 (~120 vs ~72 ms), over the 80 ms target, so
-            the default stays off (see docs/results/torque.md).
+        tail_aids: the default of the six SCvx tail aids below (each ``None`` field takes it; they only
+            act in ``adaptive`` mode with ``feedback_rollout`` and a fast-path solver). None: on for
+            the torque models. Measured on the seeded 100-pair suite of
+            :mod:`reachboom_gym.benchmarks.torque` (<= 30 iterations, docs/results/torque.md has the
+            current run): earth 86 % converged without them, 99 % with them (mars 99 -> 100 %, moon and
+            zero 100 % either way).
+        tail_aids_after: the second-order correction and the tube back-off (the two aids that cost an
+            easy plan a QP per iteration or extra iterations) act only from iteration
+            ``tail_aids_after + 1`` of a :meth:`SCPPlanner.plan` call on: a tail treatment for plans
+            still running, not a toll on the ones that converge in a few iterations (the paper task:
+            4 iterations, 4 QPs, ~72 ms; with the two from the first iteration 8 QPs or 6 iterations,
+            104-114 ms). Measured on the earth suite (with the defaults otherwise): 4 -> 98 %,
+            5 -> 99 %, 6 -> 98 %; 0 -> 96 % (early in a plan the tube's back-off follows the large
+            tracking errors of the first big steps and over-tightens).
         second_order_correction: after each subproblem, re-solve it once with the dynamics rows' affine
             term corrected by the nonlinear defect of its solution, c_k + f_d(x*_k, u*_k) - x*_{k+1}
             (everything else as in the first solve), and roll out that solution: the second-order
@@ -226,7 +236,20 @@ class ScpConfig:
             tracking error (between ``rollout_margin`` and ``tube_backoff_max`` of each half-range; a
             constraint tightening by the expected tracking error, as in tube MPC) instead of the fixed
             ``rollout_margin``: rollouts of large steps left the speed and joint limits by more than the
-            fixed back-off and were rejected for it every second iteration.
+            fixed back-off and were rejected for it every second iteration. The cap was 1e-2 first:
+            the earth rejections that remained were rollouts crossing the theta1 speed limit by
+            2-5 % of it (tracking errors 0.02-0.05 rad/s on a 1 rad/s limit, measured per merit term),
+            so it is 0.05 (earth 97 -> 98 %; 0.03 gives the same).
+        shrink_interpolation, shrink_min: a rejected step (ratio r < rho0) shrinks the radius to
+            a* times the step taken, a* = 1 / (2 (1 - r)), the minimizer of the quadratic in the step
+            fraction that matches the merit at both ends and the model's predicted slope at the start
+            (the interpolation rule of trust-region methods: Conn, Gould & Toint, *Trust-Region Methods*,
+            section 17.1; Dennis & Schnabel section 6.4), clipped to [shrink_min, trust_shrink]. A step
+            the merit says overshot badly (r = -1: a* = 0.25) then costs one rejection instead of
+            halving the radius three times over consecutive iterations (measured on a stalled earth case:
+            the bending moment's curvature made every step above ~1e-3 worse while the radius halved
+            0.09 -> 0.011 over the last four iterations). Earth suite: 98 % with shrink_min 0.1, 99 %
+            with 0.25 (the default).
         constraint_backoff, constraint_backoff_max: the extra constraints (the bending moment) get a
             second row each, backed off by twice the last rollout's change of g (at most
             ``constraint_backoff_max``, the constraint's units) and charged at ``margin_weight`` in the QP
@@ -283,14 +306,17 @@ class ScpConfig:
     feedback_q: tuple[float, ...] | None = None
     second_order: bool | None = None
     curvature_high: float = 1.1
-    tail_aids: bool = False
+    tail_aids: bool | None = None
+    tail_aids_after: int = 5
     second_order_correction: bool | None = None
     backtracking: int | None = None
     model_scaling: bool | None = None
     model_scale_min: float = 0.5
     tube_backoff: bool | None = None
-    tube_backoff_max: float = 1e-2
+    tube_backoff_max: float = 0.05
     constraint_backoff: bool | None = None
+    shrink_interpolation: bool | None = None
+    shrink_min: float = 0.25
     constraint_backoff_max: float = 0.05
     limit_margin: float = 1e-6
     stop_when_exact: bool = True
@@ -334,6 +360,13 @@ class ScpConfig:
         for name in ("rollout_margin", "rollout_margin_min"):
             if not (0.0 <= getattr(self, name) < 0.1):
                 raise ValueError(f"{name} must be in [0, 0.1), got {getattr(self, name)!r}")
+        if not (0.0 < self.shrink_min <= self.trust_shrink):
+            raise ValueError(
+                f"shrink_min must be in (0, trust_shrink = {self.trust_shrink}], got {self.shrink_min!r}"
+            )
+        ta = self.tail_aids_after
+        if isinstance(ta, bool) or int(ta) != ta or ta < 0:
+            raise ValueError(f"tail_aids_after must be an integer >= 0 (iterations), got {ta!r}")
         bt = self.backtracking
         if bt is not None and (int(bt) != bt or bt < 0):
             raise ValueError(f"backtracking must be an integer >= 0 (or None), got {bt!r}")
@@ -387,16 +420,19 @@ class ScpConfig:
         can = bool(fb and tr == "adaptive" and self.solver in QP_SOLVERS)  # where the tail aids act
         soft = bool((fb and vc) if self.soft_state_bounds is None else self.soft_state_bounds)
 
+        aids = t if self.tail_aids is None else bool(self.tail_aids)
+
         def aid(v: bool | None) -> bool:
-            return bool(self.tail_aids if v is None else v) and can
+            return bool(aids if v is None else v) and can
 
         return replace(
             self,
             second_order_correction=aid(self.second_order_correction),
-            backtracking=int(self.backtracking if self.backtracking is not None else self.tail_aids) * can,
+            backtracking=int(self.backtracking if self.backtracking is not None else aids) * can,
             model_scaling=aid(self.model_scaling),
             tube_backoff=aid(self.tube_backoff) and soft,
             constraint_backoff=aid(self.constraint_backoff) and soft and bool(self.constraints),
+            shrink_interpolation=aid(self.shrink_interpolation),
             virtual_control_weight=vcw,
             slack_weight=self.slack_weight or (10.0 if fb else None),
             feedback_q=self.feedback_q
@@ -540,6 +576,7 @@ class SCPPlanner:
         self._hess_cache: FloatArray | None = None
         self._g_backoff: FloatArray | None = None  # back-off of the extra constraints (constraint_backoff)
         self._g_backoff_next: FloatArray | None = None
+        self._aids_on = True  # the gated tail aids act (``tail_aids_after``; plan() sets it per iteration)
 
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> SCPPlanner:
@@ -702,7 +739,7 @@ class SCPPlanner:
         if self._g_backoff is not None and self._g_backoff_next is not None:
             if not np.array_equal(self._g_backoff, self._g_backoff_next):
                 self._g_backoff, changed = self._g_backoff_next, True
-        if c.tube_backoff:
+        if c.tube_backoff and self._aids_on:
             b = np.clip(2.0 * gap, c.rollout_margin * self._half, c.tube_backoff_max * self._half)
             if not np.array_equal(b, self._b_used):
                 self._b_used, changed = b, True
@@ -716,7 +753,8 @@ class SCPPlanner:
         change of g between the subproblem's solution (xq, uq) and its rollout (xr, ur), capped."""
         if self._g_backoff is None or not np.all(np.isfinite(xr)):
             return
-        err = np.max(np.abs(self._eval_constraints(xr, ur)[0] - self._eval_constraints(xq, uq)[0]), axis=0)
+        g_q = self._eval_constraints(xq, uq)[0]  # xq first: the constraint's memo then holds the rollout's
+        err = np.max(np.abs(self._eval_constraints(xr, ur)[0] - g_q), axis=0)  # rows, the merit's next call
         self._g_backoff_next = np.minimum(2.0 * err, self.config.constraint_backoff_max)
 
     def _m_extra(self) -> int:
@@ -740,7 +778,7 @@ class SCPPlanner:
         ``sol`` (states, inputs, |v|_1) about the iterate ``old``: the same subproblem with the dynamics'
         affine term corrected by sol's nonlinear defect (its QP time is appended to ``qp_times``). The
         first solution is kept if the correction is off or its solve fails."""
-        if not self.config.second_order_correction:
+        if not (self.config.second_order_correction and self._aids_on):
             return sol
         xn, un, _ = sol
         st, xc, uc, _, vc, t = self.solve_subproblem(
@@ -1023,7 +1061,11 @@ class SCPPlanner:
         c = self.config
         if ratio < c.rho0:  # reject: shrink below the step taken (a radius the step did not reach would
             # return the same step again); below trust_radius_min means collapse
-            return max(min(radius, step_tr) * c.trust_shrink, c.trust_radius_min * 0.999)
+            f = c.trust_shrink
+            if c.shrink_interpolation:  # the minimizer of the quadratic through the merit along the step
+                a = 0.5 / (1.0 - ratio) if np.isfinite(ratio) else 0.0
+                f = min(max(a, c.shrink_min), c.trust_shrink)
+            return max(min(radius, step_tr) * f, c.trust_radius_min * 0.999)
         if c.second_order and step_tr < (1.0 - 1e-3) * radius:  # the model's own curvature limited the
             # step: fit the curvature scale to the ratio (over-curved -> ratio > 1)
             if ratio > c.curvature_high:
@@ -1400,6 +1442,7 @@ class SCPPlanner:
         it = 0
         while it < iters_cap:
             it += 1
+            self._aids_on = it > c.tail_aids_after
             radii.append(radius)
             r_used = radius
             if self._move_backoffs(polishing, gap_acc, gap if adaptive and it > 1 else None):

@@ -12,12 +12,12 @@ its inputs open loop through the nonlinear RK4 model from x0 lands within 1 cm (
 norm of q, m or rad) of the planned end point. Iteration counts and wall times are reported as
 distributions (median, p90, max) and a histogram PNG.
 
-The suite runs twice: with the default settings and with the SCvx tail aids
-(:data:`TAIL_AIDS`: ``ScpConfig(tail_aids=True)``: second-order correction, backtracking, model
-curvature scaling, tube back-off of the state limits, back-off rows for the bending moment; see
-:class:`policies.scp.ScpConfig`), which are off by default because they double the paper task's QPs.
+The suite runs twice: with the default settings (the SCvx tail aids on: second-order correction and
+tube back-off of the state limits from iteration 6, backtracking, interpolated shrinking of a rejected
+step's radius, model curvature scaling, back-off rows for the bending moment; see
+:class:`policies.scp.ScpConfig`) and without the tail aids (:data:`NO_TAIL_AIDS`), for comparison.
 
-Speed: the ``lagrangian`` SCP plan of the paper's reach task (mars), default and with the tail aids,
+Speed: the ``lagrangian`` SCP plan of the paper's reach task (mars), default and without the tail aids,
 beside the paper-style loop (cvxpy rebuilt every iteration), and the RTI-style MPC step (one QP per
 step, shifted warm start).
 """
@@ -55,8 +55,8 @@ COST_TOL = 1e-4
 #: guess) only gets what an early failure (``failed`` / ``infeasible``) left over: splitting 15 + 15
 #: threw away the first start's progress (measured on 30 earth pairs: 57 % vs 87 % converged).
 FIRST_TRY = MAX_ITERATIONS
-#: Planner overrides of the suite's second configuration (the SCvx tail aids, off by default).
-TAIL_AIDS: dict[str, Any] = {"tail_aids": True}
+#: Planner overrides of the suite's second configuration (the SCvx tail aids off, for comparison).
+NO_TAIL_AIDS: dict[str, Any] = {"tail_aids": False}
 PAPER_START = (0.0, 0.0, 0.05)
 PAPER_GOAL = (0.5, 0.5, 1.5)
 
@@ -150,7 +150,7 @@ def convergence_suite(
 ) -> list[dict[str, Any]]:
     """Run the seeded suite for one gravity preset: one record per case (see :func:`plan_case`).
 
-    ``overrides``: ScpConfig fields on top of :func:`make_planner`'s (e.g. :data:`TAIL_AIDS`)."""
+    ``overrides``: ScpConfig fields on top of :func:`make_planner`'s (e.g. :data:`NO_TAIL_AIDS`)."""
     params = BoomParams.with_gravity(gravity)
     planner = make_planner(params, model, **overrides)
     pairs = sample_pairs(params, n, seed)
@@ -158,7 +158,7 @@ def convergence_suite(
     if progress:
         from tqdm import tqdm
 
-        label = " tail aids" if overrides else ""
+        label = " no tail aids" if overrides.get("tail_aids") is False else ""
         it = tqdm(pairs, desc=f"SCP {model} {gravity}{label}", leave=False)
     return [plan_case(planner, x0, xg) for x0, xg in it]
 
@@ -210,21 +210,22 @@ def run(budget: str) -> list[Row]:
     small = budget == "small"
     n = 4 if small else 100
     rows: list[Row] = []
-    configs: dict[str, dict[str, list[dict[str, Any]]]] = {"default": {}, "tail aids": {}}
-    for label, overrides in (("default", {}), ("tail aids", TAIL_AIDS)):
+    configs: dict[str, dict[str, list[dict[str, Any]]]] = {"default": {}, "no tail aids": {}}
+    for label, overrides in (("default", {}), ("no tail aids", NO_TAIL_AIDS)):
         for g in GRAVITY_PRESETS:
             recs = convergence_suite(g, n, seed=6, progress=not small, **overrides)
             configs[label][g] = recs
             s = summarize(recs)
-            suffix = "" if label == "default" else ", tail aids"
+            base = label == "default"
+            suffix = "" if base else ", no tail aids"
             rows.append(
                 row(
                     "torque",
                     f"SCP lagrangian converged, {g} ({s['cases']} pairs{suffix})",
                     100 * s["rate"],
                     "%",
-                    ">= 98 %",
-                    s["rate"] >= 0.98,
+                    ">= 98 %" if base else "",
+                    s["rate"] >= 0.98 if base else None,
                     iterations_median=s["iterations"]["median"],
                     iterations_max=s["iterations"]["max"],
                     qp_solves_median=s["qp_solves"]["median"],
@@ -248,7 +249,7 @@ def _speed_rows(small: bool) -> list[Row]:
     x0, xg = paper_task(params)
     rows: list[Row] = []
     t_fast = float("nan")
-    for label, overrides in (("", {}), (", tail aids", TAIL_AIDS)):
+    for label, overrides in (("", {}), (", no tail aids", NO_TAIL_AIDS)):
         planner = make_planner(params, "lagrangian", **overrides)
         times, iters = [], []
         load0 = _load_avg()
@@ -265,8 +266,8 @@ def _speed_rows(small: bool) -> list[Row]:
                 f"SCP plan paper task, lagrangian mars (PIQP, built once{label})",
                 1e3 * t_med,
                 "ms",
-                "<= 80 ms",
-                t_med <= 0.080,
+                "<= 80 ms" if not label else "",
+                t_med <= 0.080 if not label else None,
                 iterations=median([float(i) for i in iters]),
                 qp_solves=len(res.qp_times),
                 cost=res.cost,
@@ -356,7 +357,7 @@ def _mpc_rows(small: bool) -> list[Row]:
 def write_results(configs: dict[str, dict[str, list[dict[str, Any]]]], rows: list[Row], out: Path) -> None:
     """Write torque.json (all records), torque.md (summary) and torque_hist.png into ``out``.
 
-    ``configs``: planner configuration label (``default``, ``tail aids``) -> gravity -> case records.
+    ``configs``: planner configuration label (``default``, ``no tail aids``) -> gravity -> case records.
     """
     out.mkdir(parents=True, exist_ok=True)
     summaries = {k: {g: summarize(r) for g, r in suites.items()} for k, suites in configs.items()}
@@ -371,8 +372,9 @@ def write_results(configs: dict[str, dict[str, list[dict[str, Any]]]], rows: lis
         "the inverse-dynamics guess (a gravity-hold restart only gets what an early failure left).",
         "Converged = status `converged` and open-loop re-simulation of the inputs within",
         f"{RESIM_TOL * 100:g} cm of the planned end point. Two planner configurations on the same pairs:",
-        "`default` (the torque-model defaults of `ScpConfig`) and `tail aids` (`ScpConfig(tail_aids=True)`,",
-        "see below). Generated by `python scripts/benchmark.py --suites torque`.",
+        "`default` (the torque-model defaults of `ScpConfig`, tail aids on) and `no tail aids`",
+        "(`ScpConfig(tail_aids=False)`, see below).",
+        "Generated by `python scripts/benchmark.py --suites torque`.",
         "",
         "| config | gravity | cases | converged | rate | iterations med / p90 / max | QP solves med / max "
         "| time (ms) med / p90 / max |",
@@ -405,31 +407,39 @@ def write_results(configs: dict[str, dict[str, list[dict[str, Any]]]], rows: lis
         "plan rides), the PSD part of the dynamics' Lagrangian curvature (from the last QP's duals) in the",
         "QP, and the SCvx stationarity stop (model predicts < 1e-4 J with the trust region inactive).",
         "",
-        "The default's unconverged earth cases had slow tails: the rollout of a QP step drifted off the",
-        "planned trajectory (up to 10 % of the step) so the limits the QP rode were not where the rollout",
-        "met them, rollouts of larger steps crossed the speed and joint limits by more than the fixed",
-        "1e-3 back-off (rejected every second iteration), plans riding the bending-moment limit saw their",
-        "rollouts cross it (ratio ~0.4 at radius ~0.02), and where the gravity-loaded path has negative",
-        "curvature the convex model was over-curved (ratio 1.7-2 at the maximum radius). The tail aids",
-        "answer each (all in `ScpConfig`): a second-order correction QP per iteration (the same",
-        "subproblem with the dynamics' affine term corrected by its solution's nonlinear defect, Nocedal",
-        "& Wright section 18.3), one backtracking halving of a rejected step (a rollout, no QP; Nocedal &",
-        "Yuan), the model's whole curvature scaled down to 1/2 while the ratio stays above 1.1 on",
-        "curvature-limited steps, the state limits' back-off set to twice the last rollout's tracking",
-        "error (1e-3 to 1e-2 of each half-range, a tube), and a back-off row per bending-moment row.",
-        "Measured on earth's 100 pairs while developing them (converged within 30 iterations), added one",
-        "at a time to the default's 86 %: correction QP 92 %, + backtracking 93 %, + curvature scaling",
-        "95 %, + tube back-off 96 %, + constraint back-off rows 97 %; leaving one out of the first four:",
-        "no correction QP 91 %, no backtracking 94 %, no curvature scaling 94 %. Tried and left out",
-        "(no gain or worse): extrapolating accepted steps along their direction (the rollouts ran into",
-        "limits), TV-LQR gains with Q = 100 I or from the QP solution's linearization, projecting the",
-        "stage block cost + curvature instead of the curvature alone, not growing the radius back to a",
-        "just-rejected one, scaling the tube with the radius, correction QPs only on large defects or",
-        "poor ratios. They are off by default because the correction QP doubles the",
-        "QPs of every plan (paper task: 8 instead of 4, see the speed rows); `iterations` counts",
-        "linearizations, the QP-solve column counts both QPs. The earth cases the aids leave unconverged",
-        "are long descents, not stalls (J still falling 4-9 % over their last five iterations); with 100",
-        "iterations allowed they converged in 34, 41 and 54 (cases 29, 96, 55; measured while developing).",
+        "Without the tail aids the unconverged earth cases had slow tails: the rollout of a QP step",
+        "drifted off the planned trajectory (up to 10 % of the step) so the limits the QP rode were not",
+        "where the rollout met them, rollouts of larger steps crossed the speed and joint limits by more",
+        "than the fixed 1e-3 back-off (rejected every second iteration), plans riding the bending-moment",
+        "limit saw their rollouts cross it (ratio ~0.4 at radius ~0.02), and where the gravity-loaded",
+        "path has negative curvature the convex model was over-curved (ratio 1.7-2 at the maximum",
+        "radius). The tail aids (on by default) answer each (all in `ScpConfig`): a second-order",
+        "correction QP per iteration (the same subproblem with the dynamics' affine term corrected by its",
+        "solution's nonlinear defect, Nocedal & Wright section 18.3), one backtracking halving of a",
+        "rejected step (a rollout, no QP; Nocedal & Yuan), the model's whole curvature scaled down to 1/2",
+        "while the ratio stays above 1.1 on curvature-limited steps, the state limits' back-off set to",
+        "twice the last rollout's tracking error (1e-3 to 5e-2 of each half-range, a tube), and a",
+        "back-off row per bending-moment row. Measured on earth's 100 pairs while developing them",
+        "(converged within 30 iterations), added one at a time to the default's 86 %: correction QP 92 %,",
+        "+ backtracking 93 %, + curvature scaling 95 %, + tube back-off 96 %, + constraint back-off rows",
+        "97 %; leaving one out of the first four: no correction QP 91 %, no backtracking 94 %, no",
+        "curvature scaling 94 %. Tried and left out (no gain or worse): extrapolating accepted steps",
+        "along their direction (the rollouts ran into limits), TV-LQR gains with Q = 100 I or from the QP",
+        "solution's linearization, projecting the stage block cost + curvature instead of the curvature",
+        "alone, not growing the radius back to a just-rejected one, scaling the tube with the radius,",
+        "correction QPs only on large defects or poor ratios. With the correction QP and the tube from",
+        "the first iteration the paper task took 8 QPs (or 6 iterations) instead of 4, 104-114 ms against",
+        "the 80 ms target, and the earth suite stopped at 97 %: the three cases left were long descents",
+        "(J still falling 4-9 % over the last five iterations). Per-merit-term traces of them showed two",
+        "causes, fixed since: rollouts crossing the theta1 speed limit by 2-5 % of it (tracking errors",
+        "above the tube's 1e-2 cap: the cap is 5e-2 now, earth 98 %), and a rejected step only halving",
+        "the radius while the bending moment's curvature made every step above ~1e-3 worse (the radius of",
+        "a rejected step is now the quadratic interpolation's a* = 1 / (2 (1 - ratio)) times the step, at",
+        "least 1/4 of it: 99 %). The correction QP and the tube start at iteration 6 (`tail_aids_after =",
+        "5`): a plan that converges in a few iterations, such as the paper task's 4, pays for neither",
+        "(measured on the earth suite: from iteration 5, 6 or 7 on 98 / 99 / 98 %, from the first 96 %).",
+        "`iterations` counts linearizations (the 30-iteration cap); the QP-solve column counts the",
+        "correction QPs too.",
         "",
         "Cases that did not converge (generated): final trust radius, median SCvx ratio of the last five",
         "subproblems, and how much J fell over the last five accepted iterations (a slow tail: still",

@@ -111,7 +111,7 @@ def test_joint_range_binds_and_changes_the_plan() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("aids", [False, True], ids=["default", "tail_aids"])
+@pytest.mark.parametrize("aids", [False, True], ids=["no_tail_aids", "tail_aids"])
 @pytest.mark.parametrize("gravity", ["earth", "mars", "moon", "zero"])
 def test_convergence_slice_is_dynamically_feasible(gravity: str, aids: bool) -> None:
     """Seeded slice of the suite: every converged plan re-simulates within 1 cm (see docs/results)."""
@@ -150,44 +150,93 @@ def test_second_order_correction_puts_the_qp_plan_on_the_nonlinear_dynamics() ->
 
 
 def test_tail_aids_converge_an_earth_tail_case_within_30_iterations() -> None:
-    """Suite case earth #9 (seed 6): the default plan rides the bending-moment and speed limits and
-    crawls (ratio ~0.4 at radius ~0.03, status max_iterations after 30 iterations, measured); with the
-    tail aids it converges in 15 iterations (30 QPs) to a plan that re-simulates within 1 cm and keeps
-    every limit (to the planner's clean tolerance)."""
-    from reachboom_gym.benchmarks.torque import MAX_ITERATIONS, TAIL_AIDS
+    """Suite case earth #9 (seed 6): without the tail aids the plan rides the bending-moment and speed
+    limits and crawls (ratio ~0.4 at radius ~0.03, status max_iterations after 30 iterations,
+    measured); with the default (tail aids on) it converges in 10 iterations to a plan that
+    re-simulates within 1 cm and keeps every limit (to the planner's clean tolerance)."""
+    from reachboom_gym.benchmarks.torque import MAX_ITERATIONS, NO_TAIL_AIDS
 
     x0, xg = sample_pairs(EARTH, 10, seed=6)[9]
-    planner = make_planner(EARTH, **TAIL_AIDS)
+    without = plan_case(make_planner(EARTH, **NO_TAIL_AIDS), x0, xg)
+    assert not without["converged"] and without["status"] == "max_iterations"
+    planner = make_planner(EARTH)
     rec = plan_case(planner, x0, xg)
     assert rec["converged"], rec["message"]
     assert rec["iterations"] <= MAX_ITERATIONS
-    assert rec["qp_solves"] == 2 * rec["iterations"]  # each iteration solves the correction QP too
+    after = planner.config.tail_aids_after  # the correction QP from iteration after + 1 on
+    assert rec["qp_solves"] == rec["iterations"] + max(0, rec["iterations"] - after)
     assert rec["resim_error"] <= RESIM_TOL
     # within every limit up to the planner's "clean" tolerance (violations summed <= 1e-6 N = 1e-4)
     assert max(rec["constraint_max"].values()) <= planner.config.virtual_control_tol * planner.config.N
 
 
-def test_tail_aids_keep_the_paper_task_optimum() -> None:
+def test_interpolated_shrink_converges_a_stalled_bending_case() -> None:
+    """Suite case earth #99 (seed 6) ends pinned against the bending-moment limit at the start, where
+    the moment's curvature makes every step above ~1e-3 worse: halving the radius per rejection runs
+    out of iterations (max_iterations at 30, measured), the interpolated shrink converges."""
+    from reachboom_gym.benchmarks.torque import MAX_ITERATIONS
+
+    x0, xg = sample_pairs(EARTH, 100, seed=6)[99]
+    halving = plan_case(make_planner(EARTH, shrink_interpolation=False), x0, xg)
+    assert not halving["converged"]
+    rec = plan_case(make_planner(EARTH), x0, xg)
+    assert rec["converged"], rec["message"]
+    assert rec["iterations"] <= MAX_ITERATIONS and rec["resim_error"] <= RESIM_TOL
+
+
+def test_rejected_radius_follows_the_quadratic_interpolation() -> None:
+    planner = make_planner(EARTH)
+    c = planner.config
+    assert c.shrink_interpolation
+    # a* = 1 / (2 (1 - r)), clipped to [shrink_min, trust_shrink], times the step taken
+    assert planner._next_radius(-1.0, 1.0, 0.8) == pytest.approx(0.25 * 0.8)
+    assert planner._next_radius(-0.2, 1.0, 0.8) == pytest.approx(0.8 / (2 * 1.2))
+    assert planner._next_radius(-50.0, 1.0, 0.8) == pytest.approx(c.shrink_min * 0.8)
+    assert planner._next_radius(-np.inf, 1.0, 0.8) == pytest.approx(c.shrink_min * 0.8)
+    halving = make_planner(EARTH, shrink_interpolation=False)
+    assert halving._next_radius(-1.0, 1.0, 0.8) == pytest.approx(c.trust_shrink * 0.8)
+
+
+def test_tail_aids_keep_the_paper_task_optimum_and_cost_it_no_qp() -> None:
+    """The paper task converges in 4 iterations, before the correction QP and the tube start: the
+    default plan solves one QP per iteration and ends at the optimum of the plan without the aids."""
     x0, xg = paper_task(MARS)
-    default = make_planner(MARS).plan(x0, xg)
-    aided = make_planner(MARS, tail_aids=True).plan(x0, xg)
-    assert default.success and aided.success
-    assert aided.cost == pytest.approx(default.cost, rel=1e-3)
-    assert len(aided.qp_times) == 2 * aided.iterations
+    aided = make_planner(MARS).plan(x0, xg)
+    plain = make_planner(MARS, tail_aids=False).plan(x0, xg)
+    assert aided.success and plain.success
+    assert aided.cost == pytest.approx(plain.cost, rel=1e-3)
+    assert aided.iterations <= aided_config_after(MARS)
+    assert len(aided.qp_times) == aided.iterations
     assert max(aided.constraint_max.values()) <= 1e-6
+    # with the two gated aids from the first iteration the same plan solves twice the QPs
+    early = make_planner(MARS, tail_aids_after=0).plan(x0, xg)
+    assert early.success and len(early.qp_times) >= 2 * early.iterations - 1
+
+
+def aided_config_after(params: BoomParams) -> int:
+    return int(make_planner(params).config.tail_aids_after)
 
 
 def test_tail_aid_settings_resolve_and_validate() -> None:
-    on = ScpConfig(dynamics="lagrangian", params=EARTH, u_max=EARTH.torque_max, tail_aids=True,
-                   constraints=(BendingMomentConstraint(EARTH),)).resolved()  # fmt: skip
+    on = ScpConfig(
+        dynamics="lagrangian",
+        params=EARTH,
+        u_max=EARTH.torque_max,
+        constraints=(BendingMomentConstraint(EARTH),),
+    ).resolved()  # fmt: skip  (default: on)
     assert on.second_order_correction and on.model_scaling and on.tube_backoff and on.constraint_backoff
-    assert on.backtracking == 1
-    off = ScpConfig(dynamics="lagrangian", params=EARTH, u_max=EARTH.torque_max).resolved()
+    assert on.shrink_interpolation and on.backtracking == 1
+    off = ScpConfig(dynamics="lagrangian", params=EARTH, u_max=EARTH.torque_max, tail_aids=False).resolved()
     assert not (
-        off.second_order_correction or off.model_scaling or off.tube_backoff or off.constraint_backoff
+        off.second_order_correction
+        or off.model_scaling
+        or off.tube_backoff
+        or off.constraint_backoff
+        or off.shrink_interpolation
     )
     assert off.backtracking == 0
-    one = ScpConfig(dynamics="lagrangian", params=EARTH, u_max=EARTH.torque_max, backtracking=2).resolved()
+    one = ScpConfig(dynamics="lagrangian", params=EARTH, u_max=EARTH.torque_max, tail_aids=False,
+                    backtracking=2).resolved()  # fmt: skip
     assert one.backtracking == 2 and not one.second_order_correction
     # the aids need the adaptive single-shooting loop and a fast-path solver
     for kw in ({"dynamics": "accel"}, {"solver": "cvxpy"}, {"feedback_rollout": False}):
@@ -201,6 +250,10 @@ def test_tail_aid_settings_resolve_and_validate() -> None:
         {"model_scale_min": 2.0},
         {"tube_backoff_max": -1e-3},
         {"constraint_backoff_max": np.nan},
+        {"shrink_min": 0.0},
+        {"shrink_min": 0.9},
+        {"tail_aids_after": -1},
+        {"tail_aids_after": 2.5},
     ]
     for bad in bads:
         with pytest.raises(ValueError, match=next(iter(bad))):
