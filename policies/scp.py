@@ -244,7 +244,8 @@ class ScpConfig:
             a* times the step taken, a* = 1 / (2 (1 - r)), the minimizer of the quadratic in the step
             fraction that matches the merit at both ends and the model's predicted slope at the start
             (the interpolation rule of trust-region methods: Conn, Gould & Toint, *Trust-Region Methods*,
-            section 17.1; Dennis & Schnabel section 6.4), clipped to [shrink_min, trust_shrink]. A step
+            section 17.1; Dennis & Schnabel section 6.4), clipped to [shrink_min, trust_shrink] (a
+            shrink_min above trust_shrink leaves trust_shrink: plain shrinking). A step
             the merit says overshot badly (r = -1: a* = 0.25) then costs one rejection instead of
             halving the radius three times over consecutive iterations (measured on a stalled earth case:
             the bending moment's curvature made every step above ~1e-3 worse while the radius halved
@@ -360,10 +361,8 @@ class ScpConfig:
         for name in ("rollout_margin", "rollout_margin_min"):
             if not (0.0 <= getattr(self, name) < 0.1):
                 raise ValueError(f"{name} must be in [0, 0.1), got {getattr(self, name)!r}")
-        if not (0.0 < self.shrink_min <= self.trust_shrink):
-            raise ValueError(
-                f"shrink_min must be in (0, trust_shrink = {self.trust_shrink}], got {self.shrink_min!r}"
-            )
+        if not (0.0 < self.shrink_min < 1.0):
+            raise ValueError(f"shrink_min must be in (0, 1), got {self.shrink_min!r}")
         ta = self.tail_aids_after
         if isinstance(ta, bool) or int(ta) != ta or ta < 0:
             raise ValueError(f"tail_aids_after must be an integer >= 0 (iterations), got {ta!r}")
@@ -1064,7 +1063,7 @@ class SCPPlanner:
             f = c.trust_shrink
             if c.shrink_interpolation:  # the minimizer of the quadratic through the merit along the step
                 a = 0.5 / (1.0 - ratio) if np.isfinite(ratio) else 0.0
-                f = min(max(a, c.shrink_min), c.trust_shrink)
+                f = min(max(a, min(c.shrink_min, c.trust_shrink)), c.trust_shrink)
             return max(min(radius, step_tr) * f, c.trust_radius_min * 0.999)
         if c.second_order and step_tr < (1.0 - 1e-3) * radius:  # the model's own curvature limited the
             # step: fit the curvature scale to the ratio (over-curved -> ratio > 1)

@@ -251,7 +251,7 @@ def test_tail_aid_settings_resolve_and_validate() -> None:
         {"tube_backoff_max": -1e-3},
         {"constraint_backoff_max": np.nan},
         {"shrink_min": 0.0},
-        {"shrink_min": 0.9},
+        {"shrink_min": 1.0},
         {"tail_aids_after": -1},
         {"tail_aids_after": 2.5},
     ]
