@@ -278,7 +278,8 @@ PERTURBATIONS: dict[str, Perturbation] = {
             "push",
             "an impulse on the end effector once per episode (random time in 1-5 s, random direction)",
             "impulse in N*s (0.03 N*s is a 0.3 N shove for 0.1 s; it moves the tip ~0.2 m/s at 1.5 m, "
-            "about 0.13 rad/s on a gimbal, which brakes to rest in ~0.11 rad at 0.075 rad/s^2)",
+            "about 0.13 rad/s on a gimbal, which brakes to rest in ~0.11 rad at 0.075 rad/s^2; more on a "
+            "shorter boom, whose inertia about the gimbal is smaller)",
             (0.003, 0.01, 0.03),
             (0.0, 1.0),
             backend=_push,
@@ -286,7 +287,8 @@ PERTURBATIONS: dict[str, Perturbation] = {
             envelope_note="0.1 N*s (in the envelope until this study) gives ~0.45 rad/s on a gimbal, "
             "whose braking distance at the actuator limit, ~1.3 rad, is most of the joint range: in 12 "
             "of 20 episodes a joint must leave its range whatever the policy (episode_bounds); even at "
-            "0.03 N*s a push near a stop can be unrecoverable, which the study counts",
+            "0.03 N*s a push near a stop can be unrecoverable, which the study counts (there: theta2 "
+            "pushed toward its -pi/2 stop faster than the actuator limit can brake it before the stop)",
         ),
     )
 }
