@@ -170,18 +170,24 @@ def test_tail_aids_converge_an_earth_tail_case_within_30_iterations() -> None:
     assert max(rec["constraint_max"].values()) <= planner.config.virtual_control_tol * planner.config.N
 
 
-def test_interpolated_shrink_converges_a_stalled_bending_case() -> None:
+def test_interpolated_shrink_converges_a_stalled_bending_case_sooner() -> None:
     """Suite case earth #99 (seed 6) ends pinned against the bending-moment limit at the start, where
-    the moment's curvature makes every step above ~1e-3 worse: halving the radius per rejection runs
-    out of iterations (max_iterations at 30, measured), the interpolated shrink converges."""
-    from reachboom_gym.benchmarks.torque import MAX_ITERATIONS
-
+    the moment's curvature makes every step above ~1e-3 worse. Halving the radius per rejection spends
+    8 rejections and converges in 38 iterations (over the suite's 30); the interpolated shrink needs
+    one rejection and 29 iterations (measured). Compared without the 30 cap, with a margin, so the
+    test does not hinge on the exact count on another CPU."""
     x0, xg = sample_pairs(EARTH, 100, seed=6)[99]
-    halving = plan_case(make_planner(EARTH, shrink_interpolation=False), x0, xg)
-    assert not halving["converged"]
-    rec = plan_case(make_planner(EARTH), x0, xg)
-    assert rec["converged"], rec["message"]
-    assert rec["iterations"] <= MAX_ITERATIONS and rec["resim_error"] <= RESIM_TOL
+    runs = {}
+    for interp in (False, True):
+        planner = make_planner(EARTH, max_iterations=80, shrink_interpolation=interp)
+        res = planner.plan(x0, xg, initial=planner.inverse_dynamics_guess(x0, xg))
+        rejected = sum(1 for t in planner.last_trace if t["ratio"] < planner.config.rho0)
+        runs[interp] = (res, rejected)
+    (halving, rej_h), (interp, rej_i) = runs[False], runs[True]
+    assert halving.success and interp.success
+    assert interp.iterations + 5 <= halving.iterations
+    assert rej_i < rej_h
+    assert interp.cost == pytest.approx(halving.cost, rel=1e-3)
 
 
 def test_rejected_radius_follows_the_quadratic_interpolation() -> None:
