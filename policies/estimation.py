@@ -529,7 +529,10 @@ class EstimatingPolicy(BasePolicy):
             if qd_max is None:
                 raise ValueError("identify_rate_caps needs qd_max (the joint speed limits, 3 numbers > 0)")
             self.rate_cap_change = RATE_CAP_CHANGE_FRACTION * _positive_triple("qd_max", qd_max)
-        DelayBank(filter_factory, delays, delay_floor, self.rate_cap_change)  # validates the arguments
+        probe = filter_factory()
+        if not isinstance(probe, KalmanFilter) or probe.model.C.shape[0] != 6:
+            raise ValueError("filter_factory must make KalmanFilters measuring [q (3), qd (3)]")
+        DelayBank(filter_factory, delays, delay_floor, self.rate_cap_change)  # validates delays and floor
         self.delays = tuple(int(d) for d in delays)
         self.delay_floor = float(delay_floor)
         self.predict_delay = bool(predict_delay)
@@ -548,9 +551,6 @@ class EstimatingPolicy(BasePolicy):
                 )
         if not callable(getattr(inner, "predict", None)):
             raise ValueError(f"inner must have predict(obs, ...), got {inner!r}")
-        probe = filter_factory()
-        if not isinstance(probe, KalmanFilter) or probe.model.C.shape[0] != 6:
-            raise ValueError("filter_factory must make KalmanFilters measuring [q (3), qd (3)]")
         self.iq, self.iqd = probe.indices("q"), probe.indices("qd")
         names = probe.model.state_names
         self.iw = probe.indices("w") if all(f"w{i}" in names for i in range(3)) else None

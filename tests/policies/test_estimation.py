@@ -223,6 +223,8 @@ def test_registry_entries_and_bad_wrapper_inputs() -> None:
         EstimatingPolicy.for_accel(PDPolicy.from_env(env), DT, [1.0, -1.0, 1.0])
     with pytest.raises(ValueError, match="q_range"):
         EstimatingPolicy.for_accel(PDPolicy.from_env(env), DT, U_MAX, q_range=([0, 0, 1], [0, 0, 0]))
+    with pytest.raises(ValueError, match="filter_factory"):
+        EstimatingPolicy(PDPolicy.from_env(env), lambda: object(), U_MAX)
 
 
 # ----------------------------------------------------------------------- delay bank and speed caps
