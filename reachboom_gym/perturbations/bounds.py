@@ -8,6 +8,8 @@ for the perturbations where the limits, not the information, decide:
   with |u| <= u_max per joint; the env ends the episode there), and the time-optimal (bang-bang)
   return of every joint to the goal at rest, :func:`min_time_to_rest`, may exceed the episode's
   remaining time;
+- the push envelope (:func:`brakeable_impulse`): the largest impulse the actuator limits can brake,
+  from rest at any pose of a region, before the nearest joint stop, whatever its direction;
 - a torque plant (:func:`holdable`): a goal q where the plant's gravity load G(q) exceeds the
   actuator's torque limit on some joint cannot be held at rest (an Earth plant under a Mars-tuned boom:
   docs/results/feasibility.md finds only 32 % of the goal volume holdable on Earth).
@@ -24,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from reachboom_gym.backends.base import FloatArray
-from reachboom_gym.model import BoomParams, gravity_torque
+from reachboom_gym.model import BoomParams, gravity_torque, jacobian, mass_diagonal
 
 
 def _vec(name: str, value: ArrayLike, n: int = 3) -> FloatArray:
@@ -105,6 +107,87 @@ def push_bounds(
         "time_left": float(time_left),
         "too_late": bool(t > time_left),
     }
+
+
+def rate_per_impulse(
+    params: BoomParams, q_low: ArrayLike, q_high: ArrayLike, samples: int = 241
+) -> FloatArray:
+    """Worst joint-rate jump (3,) per unit impulse at the end effector over the pose box [q_low, q_high].
+
+    The push law of :class:`~reachboom_gym.perturbations.PushBackend` gives joint i the rate jump
+    (J(q)^T p)_i / M_ii(q) (the ``lagrangian`` mass matrix's diagonal, armature included); over the
+    directions of p its largest magnitude is |p| |J_i(q)| / M_ii(q), with J_i the Jacobian's column i.
+    This maximizes |J_i| / M_ii over a ``samples`` x ``samples`` grid of theta2 and d3 in the box
+    (neither depends on theta1, the vertical axis). On the default boom it peaks near d3 = 0.22 m, where
+    the boom is still light against the gimbal motors' armature but already a long lever.
+
+    Args:
+        params: boom parameters.
+        q_low, q_high: pose box (3,) rad, rad, m.
+        samples: grid points per axis, >= 2.
+
+    Returns:
+        (3,) rad/s, rad/s, m/s per N*s.
+    """
+    lo, hi = _vec("q_low", q_low), _vec("q_high", q_high)
+    if np.any(lo > hi):
+        raise ValueError(f"q_low must be <= q_high, got {q_low!r} and {q_high!r}")
+    if samples < 2:
+        raise ValueError(f"samples must be >= 2, got {samples!r}")
+    th2, d3 = np.meshgrid(np.linspace(lo[1], hi[1], samples), np.linspace(lo[2], hi[2], samples))
+    q = np.stack([np.full_like(th2, lo[0]), th2, d3], axis=-1)
+    ratio = np.linalg.norm(jacobian(q), axis=-2) / mass_diagonal(q, params, "lagrangian")
+    return np.asarray(ratio.reshape(-1, 3).max(axis=0))
+
+
+def brakeable_impulse(
+    params: BoomParams,
+    a_max: ArrayLike,
+    q_low: ArrayLike,
+    q_high: ArrayLike,
+    d3_range: tuple[float, float] | None = None,
+) -> float:
+    """The largest end-effector impulse |p| (N*s) the actuator limits brake before a joint stop.
+
+    From rest at any pose of the box [q_low, q_high], an impulse of any direction with |p| at most this
+    leaves every joint i a rate |qd_i| <= |p| r_i (:func:`rate_per_impulse`, maximized over theta2 of
+    the box and d3 over ``d3_range``), whose braking distance qd_i^2 / (2 a_i) at the limit a_max stays
+    within the box's margin to joint i's stops, min(q_low_i - q_min_i, q_max_i - q_high_i):
+    |p| = min_i sqrt(2 a_i margin_i) / r_i. This ties the push perturbation's envelope to the actuators:
+    beyond it a push at a goal near a stop can force the joint out of its range whatever the policy
+    (an episode that is also in motion when pushed can be worse off, which the study checks episode by
+    episode with :func:`push_bounds`).
+
+    Args:
+        params: boom parameters (joint range and mass matrix).
+        a_max: acceleration limits (3,) > 0, rad/s^2, rad/s^2, m/s^2.
+        q_low, q_high: the pose box (3,) rad, rad, m, inside the joint range.
+        d3_range: (min, max) boom length (m) over which the rate jump is maximized; None: the box's.
+            Pass the full stroke to cover a boom pushed on its way out.
+
+    Returns:
+        The impulse bound, N*s.
+    """
+    lo, hi, a = _vec("q_low", q_low), _vec("q_high", q_high), _vec("a_max", a_max)
+    if np.any(a <= 0):
+        raise ValueError(f"a_max must be > 0, got {a_max!r}")
+    q_min, q_max = np.asarray(params.q_min, dtype=float), np.asarray(params.q_max, dtype=float)
+    margin = np.minimum(lo - q_min, q_max - hi)
+    if np.any(lo > hi) or np.any(margin < 0):
+        raise ValueError(
+            f"pose box [{q_low!r}, {q_high!r}] must be ordered and inside the joint range "
+            f"[{params.q_min}, {params.q_max}]"
+        )
+    box_lo, box_hi = lo.copy(), hi.copy()
+    if d3_range is not None:
+        d_lo, d_hi = float(d3_range[0]), float(d3_range[1])
+        if not (params.d_min <= d_lo <= d_hi <= params.d_max):
+            raise ValueError(
+                f"d3_range must be (min, max) within [{params.d_min}, {params.d_max}] m, got {d3_range!r}"
+            )
+        box_lo[2], box_hi[2] = d_lo, d_hi
+    r = rate_per_impulse(params, box_lo, box_hi)
+    return float(np.min(np.sqrt(2.0 * a * margin) / r))
 
 
 def holdable(q: ArrayLike, params: BoomParams, torque_max: ArrayLike | None = None) -> bool:

@@ -277,18 +277,21 @@ PERTURBATIONS: dict[str, Perturbation] = {
         Perturbation(
             "push",
             "an impulse on the end effector once per episode (random time in 1-5 s, random direction)",
-            "impulse in N*s (0.03 N*s is a 0.3 N shove for 0.1 s; it moves the tip ~0.2 m/s at 1.5 m, "
-            "about 0.13 rad/s on a gimbal, which brakes to rest in ~0.11 rad at 0.075 rad/s^2; more on a "
-            "shorter boom, whose inertia about the gimbal is smaller)",
-            (0.003, 0.01, 0.03),
+            "impulse in N*s (0.012 N*s is a 0.12 N shove for 0.1 s; the worst direction gives a gimbal "
+            "up to 18.1 rad/s per N*s, near d3 = 0.22 m where the boom is a long lever but still light "
+            "against the motors' armature: 0.22 rad/s at 0.012 N*s, which brakes to rest in 0.32 rad at "
+            "0.075 rad/s^2)",
+            (0.003, 0.006, 0.012),
             (0.0, 1.0),
             backend=_push,
-            stress_levels=(0.1, 0.3),
-            envelope_note="0.1 N*s (in the envelope until this study) gives ~0.45 rad/s on a gimbal, "
-            "whose braking distance at the actuator limit, ~1.3 rad, is most of the joint range: in 12 "
-            "of 20 episodes a joint must leave its range whatever the policy (episode_bounds); even at "
-            "0.03 N*s a push near a stop can be unrecoverable, which the study counts (there: theta2 "
-            "pushed toward its -pi/2 stop faster than the actuator limit can brake it before the stop)",
+            stress_levels=(0.03, 0.1, 0.3),
+            envelope_note="the envelope ends below brakeable_impulse (perturbations.bounds): 0.0130 N*s "
+            "is the largest impulse, of any direction, that the moderate limits brake from rest at any "
+            "goal of the default goal region before the nearest joint stop (theta2's: the region ends "
+            "0.37 rad from -pi/2; the rate jump maximized over the whole stroke). 0.03 N*s (in the "
+            "envelope until this study) and 0.1 N*s (before that) exceed it: at 0.03 N*s a push can "
+            "leave theta2 at -0.58 rad/s toward its stop, 2.2 rad of braking at the limit, and in 2 of "
+            "20 episodes it must leave its range whatever the policy (episode_bounds)",
         ),
     )
 }

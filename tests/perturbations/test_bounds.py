@@ -7,11 +7,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from reachboom_gym.model import BoomParams
+from reachboom_gym.backends.sim import SimBackend
+from reachboom_gym.model import BoomParams, jacobian
+from reachboom_gym.perturbations import PushBackend
 from reachboom_gym.perturbations.bounds import (
+    brakeable_impulse,
     holdable,
     min_time_to_rest,
     push_bounds,
+    rate_per_impulse,
     unavoidable_range_exit,
 )
 
@@ -69,6 +73,51 @@ def test_push_bounds_combine_the_exit_and_the_return_time() -> None:
     assert b["unavoidable_exit"] and b["min_return_time"] > 10.0 and b["too_late"]
     b = push_bounds(np.array([0.0, 0.0, 1.0, 0.0, 0.01, 0.0]), [0.0, 0.0, 1.0], 10.0, p, A)
     assert not b["unavoidable_exit"] and not b["too_late"]
+
+
+def test_rate_per_impulse_is_the_push_law_in_its_worst_direction() -> None:
+    p = BoomParams()
+    push = PushBackend(SimBackend(p, "accel", 0.1), 0.01, p)
+    q = np.array([0.3, -0.4, 0.7])
+    r = rate_per_impulse(p, q, q, samples=2)  # a one-pose box
+    J = jacobian(q)
+    for i in range(3):
+        worst = J[:, i] / np.linalg.norm(J[:, i])  # the direction that spins joint i fastest
+        jump = push.jump(np.r_[q, 0, 0, 0], worst)
+        assert jump[i] == pytest.approx(r[i], rel=1e-12)
+        rng_dirs = np.random.default_rng(i).normal(size=(50, 3))
+        rng_dirs /= np.linalg.norm(rng_dirs, axis=1, keepdims=True)
+        assert max(abs(push.jump(np.r_[q, 0, 0, 0], d)[i]) for d in rng_dirs) <= r[i] * (1 + 1e-12)
+    # a box's worst case is at least every pose's in it
+    box = rate_per_impulse(p, [0.0, -1.2, 0.05], [0.0, 0.6, 2.0])
+    assert np.all(box >= r)
+    with pytest.raises(ValueError, match="q_low must be <= q_high"):
+        rate_per_impulse(p, [0, 0.5, 1], [0, 0.4, 1])
+
+
+def test_brakeable_impulse_is_the_edge_of_unavoidable_exit() -> None:
+    p = BoomParams()
+    lo, hi = np.array([-1.0, -1.2, 0.3]), np.array([1.0, 0.6, 1.8])
+    bound = brakeable_impulse(p, A, lo, hi, d3_range=(p.d_min, p.d_max))
+    assert 0.012 < bound < 0.03  # the push envelope's top level and the first stress level
+    # theta2 decides: its stop is 0.37 rad past the box, and the worst rate jump is at a short boom
+    r = rate_per_impulse(p, [lo[0], lo[1], p.d_min], [hi[0], hi[1], p.d_max])
+    margin = lo[1] - p.q_min[1]
+    assert bound == pytest.approx(np.sqrt(2 * A[1] * margin) / r[1], rel=1e-12)
+    # from rest at the box's edge, a joint rate of bound * r brakes exactly at the stop; 1 % more exits
+    q = np.array([0.0, lo[1], 1.0])
+    for scale, exits in ((0.99, False), (1.01, True)):
+        qd = np.array([0.0, -scale * bound * r[1], 0.0])
+        assert bool(unavoidable_range_exit(q, qd, p.q_min, p.q_max, A)[1]) is exits
+    # a bigger actuator limit brakes a bigger push; the box alone (no short boom) is a looser bound
+    assert brakeable_impulse(p, 2 * A, lo, hi, (p.d_min, p.d_max)) == pytest.approx(np.sqrt(2) * bound)
+    assert brakeable_impulse(p, A, lo, hi) >= bound
+    with pytest.raises(ValueError, match="inside the joint range"):
+        brakeable_impulse(p, A, [-1.0, -1.6, 0.3], hi)
+    with pytest.raises(ValueError, match="d3_range"):
+        brakeable_impulse(p, A, lo, hi, (0.0, 1.0))
+    with pytest.raises(ValueError, match="a_max"):
+        brakeable_impulse(p, [0.0, 1.0, 1.0], lo, hi)
 
 
 def test_holdable_follows_the_gravity_load() -> None:

@@ -114,3 +114,19 @@ def test_bad_names_and_levels_raise() -> None:
         make_env("nominal", 1.0)
     with pytest.raises(ValueError, match="builds the plant"):
         make_env("push", 0.01, backend=None)
+
+
+def test_push_envelope_ends_below_the_brakeable_impulse_of_the_default_goal_region() -> None:
+    """The push envelope is tied to the actuators: its top level is brakeable before any stop."""
+    from reachboom_gym.config import ACTUATOR_LIMIT_PRESETS
+    from reachboom_gym.envs.task import GoalRegion
+    from reachboom_gym.model import BoomParams
+    from reachboom_gym.perturbations.bounds import brakeable_impulse
+
+    p, region = BoomParams(), GoalRegion()
+    bound = brakeable_impulse(
+        p, ACTUATOR_LIMIT_PRESETS["moderate"], region.q_low, region.q_high, (p.d_min, p.d_max)
+    )
+    push = get_perturbation("push")
+    assert max(push.levels) <= bound < min(push.stress_levels)
+    assert f"{bound:.4f} N*s" in push.envelope_note
