@@ -124,7 +124,8 @@ def test_script_runs_the_stress_grid_for_the_mpc_policies(tmp_path: Path, capsys
     assert "11 cells" in out  # 2 policies x (nominal + 3 envelope levels) + mpc_robust x 3 stress levels
     data = json.loads((tmp_path / "robustness.json").read_text())
     stress = [c for c in data["cells"] if c["grid"] == "stress"]
-    assert {c["policy"] for c in stress} == {"mpc_robust"} and {c["level"] for c in stress} == {0.03, 0.1, 0.3}
+    assert {c["policy"] for c in stress} == {"mpc_robust"}
+    assert {c["level"] for c in stress} == {0.03, 0.1, 0.3}
     assert data["config"]["stress_policies"] == ["mpc_robust"]
     assert (tmp_path / "fig" / "robustness_breaking_points.png").exists()
     summary = (tmp_path / "robustness_summary.md").read_text()
