@@ -22,6 +22,22 @@ PolicyFactory = Callable[..., Any]
 #: joint held by stiction reads as a long delay), so the bank stays at the envelope's delays.
 ROBUST_DELAYS = (0, 1, 2, 3)
 
+#: Relative back-off of the joint-speed limits that ``mpc_robust_speed_limited`` plans to: the plan
+#: keeps |qd| <= 0.9 qd_max, so the tracking error of a perturbed plant (a delay, a push, friction,
+#: quantization: measured peak ratios 0.900-0.906 on the study's envelope) stays within the true limit.
+ROBUST_SPEED_MARGIN = 0.1
+
+
+def _robust_speed_limited(env: Any, **kw: Any) -> Any:
+    """``mpc_robust``'s filter bank around the speed-limited MPC, planning to (1 - margin) qd_max."""
+    from policies.base import env_config
+
+    p = env_config(env).params
+    kw.setdefault("params", p.replace(qd_max=tuple((1.0 - ROBUST_SPEED_MARGIN) * v for v in p.qd_max)))
+    inner = MPCPolicy.from_env(env, speed_limits=True, **kw)
+    return EstimatingPolicy.from_env(env, inner, delays=ROBUST_DELAYS, identify_rate_caps=True)
+
+
 _REGISTRY: dict[str, PolicyFactory] = {
     "pd": PDPolicy.from_env,
     "pd_saturated": lambda env, **kw: PDPolicy.from_env(env, saturate=True, **kw),
@@ -35,6 +51,8 @@ _REGISTRY: dict[str, PolicyFactory] = {
     "mpc_robust": lambda env, **kw: EstimatingPolicy.from_env(
         env, MPCPolicy.from_env(env, **kw), delays=ROBUST_DELAYS, identify_rate_caps=True
     ),
+    # the same bank around the speed-limited MPC, with the speed limits backed off (ROBUST_SPEED_MARGIN)
+    "mpc_robust_speed_limited": _robust_speed_limited,
     # the same filter without the disturbance compensation (state estimation only)
     "mpc_kf": lambda env, **kw: EstimatingPolicy.from_env(
         env, MPCPolicy.from_env(env, **kw), compensate=False

@@ -60,6 +60,7 @@ DEFAULT_POLICIES = (
     "mpc_offset_free",
     "mpc_kf",
     "mpc_robust",
+    "mpc_robust_speed_limited",
     "pd",
     "pd_saturated",
     "learned:distilled_mpc",
@@ -83,9 +84,14 @@ MPC_NOTES: dict[str, str] = {
     "expects it to accelerate is identified as speed-capped (the deployer's no-load speed): the filters "
     "then predict with the capped input, so w does not wind up. It reads only observations and its own "
     "commands: delay and cap are identified online, never read from the env",
+    "mpc_robust_speed_limited": "`mpc_robust`'s filter bank around the speed-limited MPC, which plans to 0.9 "
+    "of the joint-speed limits (`policies.registry.ROBUST_SPEED_MARGIN`), so a perturbed plant's tracking "
+    "error stays within the true limit: it trades time to goal for staying within the speed limits (the "
+    "safety table below; the study judges the boom's true length rate, which hysteresis can push past the "
+    "deployer's, and noisy rate readings make it brake or speed up on noise)",
 }
 #: The policies run on the breaking-point (stress) grid: the SCP-MPC variants the target is about.
-DEFAULT_STRESS_POLICIES = ("mpc", "mpc_offset_free", "mpc_kf", "mpc_robust")
+DEFAULT_STRESS_POLICIES = ("mpc", "mpc_offset_free", "mpc_kf", "mpc_robust", "mpc_robust_speed_limited")
 #: The env of the study (the accel model; gravity only matters to the torque-plant perturbations, and
 #: ReachBot is a Mars-cave robot: on Earth the XL430s cannot hold much of the goal region).
 DEFAULT_ENV_KWARGS: dict[str, Any] = {"gravity": "mars"}
@@ -765,6 +771,35 @@ def _md_target(study: StudyResult) -> list[str]:
         ]
         lines.append(
             f"| {pol} | {len(ok)} / {len(rows)} | {len(rec)} / {len(rows)} | {', '.join(below) or '–'} |"
+        )
+    return lines + _md_safety(study)
+
+
+def _md_safety(study: StudyResult) -> list[str]:
+    """Beyond the target: the SCP-MPC variants' violations of any kind (the safety-gym failure rate)."""
+    lines = [
+        "",
+        "### Safety beyond the target: violations of any kind over the envelope",
+        "",
+        "Failure rate = share of episodes with any violation (a requested action beyond the actuator "
+        "limit, the joint range, or a joint rate beyond its speed limit), judged on the true state:",
+        "",
+        "| policy | cells with failure rate 0 | mean failure rate | worst cell (failure rate) "
+        "| peak speed ratio, median over cells | mean time to goal (s) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for pol in _mpc_policies(study):
+        rows = [r for r in study.rows if r["policy"] == pol and _in(r, "default")]
+        if not rows:
+            continue
+        clean = sum(1 for r in rows if r["failure_rate"] == 0.0)
+        worst = max(rows, key=lambda r: r["failure_rate"])
+        peak = float(np.median([r["peak_speed_ratio"] for r in rows]))
+        ttg = [r["time_to_goal_mean"] for r in rows if np.isfinite(r["time_to_goal_mean"])]
+        lines.append(
+            f"| {pol} | {clean} / {len(rows)} | {np.mean([r['failure_rate'] for r in rows]):.0%} "
+            f"| {worst['perturbation']} {_fmt_level(worst['level'])} ({worst['failure_rate']:.0%}) "
+            f"| {peak:.3f} | {np.mean(ttg) if ttg else float('nan'):.1f} |"
         )
     return lines
 

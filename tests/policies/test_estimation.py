@@ -209,6 +209,32 @@ def test_estimate_is_projected_into_the_joint_range() -> None:
     assert z[pol.iq[2]] == pytest.approx(d_min) and z[pol.iqd[2]] == 0.0
 
 
+def test_mpc_robust_speed_limited_keeps_the_true_speeds_within_the_backed_off_limits() -> None:
+    """The speed-limited bank plans to 0.9 qd_max and the plant stays there; mpc_robust does not."""
+    from policies.registry import ROBUST_SPEED_MARGIN
+    from reachboom_gym.perturbations import make_env
+
+    env = make_env("delay", 2, gravity="mars")  # a perturbed plant: the tracking error is not zero
+    qd_max = np.asarray(env.unwrapped.config.params.qd_max)  # type: ignore[attr-defined]
+    peaks = {}
+    for name in ("mpc_robust_speed_limited", "mpc_robust"):
+        pol = make_policy(name, env)
+        obs, _ = env.reset(seed=2)
+        pol.reset()
+        peak = np.zeros(3)
+        for _ in range(env.unwrapped.config.max_episode_steps):  # type: ignore[attr-defined]
+            obs, _, term, trunc, info = env.step(pol.predict(obs)[0])
+            peak = np.maximum(peak, np.abs(env.unwrapped.state[3:]) / qd_max)  # type: ignore[attr-defined]
+            if term or trunc:
+                break
+        assert info["is_success"], name
+        peaks[name] = peak
+    assert np.all(peaks["mpc_robust_speed_limited"] <= 1.0 - ROBUST_SPEED_MARGIN + 0.01)
+    assert peaks["mpc_robust"].max() > 1.0  # the unlimited plan deploys the boom beyond its no-load speed
+    robust = make_policy("mpc_robust_speed_limited", env)
+    assert isinstance(robust, EstimatingPolicy) and robust.inner.planner.config.speed_limits
+
+
 def test_registry_entries_and_bad_wrapper_inputs() -> None:
     env = gym.make("ReachBoom-v0", gravity="mars")
     robust, kf_only = make_policy("mpc_robust", env), make_policy("mpc_kf", env)
