@@ -110,6 +110,10 @@ def test_small_study_end_to_end(tmp_path: Path) -> None:
     md = (tmp_path / "r.md").read_text()
     assert "## Breaking points" in md and "| push | 0.3 |" in md and "*envelope*" in md
     assert "### Where `mpc` breaks" in md and "| default | push | 0.03 | mpc |" in md
+    # the safety table counts the mpc cells without any violation, from the same rows
+    mpc_rows = [r for r in study.rows if r["policy"] == "mpc" and r["grid"] == "default"]
+    clean = sum(r["failure_rate"] == 0.0 for r in mpc_rows)
+    assert "### Safety beyond the target" in md and f"| mpc | {clean} / {len(mpc_rows)} |" in md
 
 
 def test_physical_bounds_agree_with_what_happened() -> None:
