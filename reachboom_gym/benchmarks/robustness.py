@@ -3,7 +3,8 @@
 
 ``small``: one tiny grid (MPC and saturated PD, two perturbations at one level, 2 goals). ``full``: the
 whole default grid of :class:`policies.robustness.StudyConfig`, local processes on every core, from
-scratch. Rows: the wall time, the cells and episodes per second, and SCP-MPC's worst cell.
+scratch. Rows: the wall time, the episodes per second, and per SCP-MPC variant the envelope cells meeting
+the target.
 """
 
 from __future__ import annotations
@@ -20,7 +21,12 @@ def run(budget: str) -> list[Row]:
     from policies.robustness import StudyConfig, run_study
 
     if budget == "small":
-        cfg = StudyConfig(policies=("mpc", "pd_saturated"), grid={"delay": (1.0,), "push": (0.03,)}, goals=2)
+        cfg = StudyConfig(
+            policies=("mpc", "pd_saturated"),
+            grid={"delay": (1.0,), "push": (0.012,)},
+            stress_grid={},
+            goals=2,
+        )
         target, limit = "", None
     else:
         cfg = StudyConfig()
@@ -39,21 +45,18 @@ def run(budget: str) -> list[Row]:
         row("robustness", label, wall, "s", target, None if limit is None else wall <= limit, cores=cores),
         row("robustness", "episodes per second", episodes / wall, "1/s"),
     ]
-    mpc = [r for r in study.rows if r["policy"] == "mpc"]
-    if mpc:
-        worst = min(mpc, key=lambda r: r["success_rate"])
+    for pol in (p for p in cfg.policies if p.startswith("mpc")):
+        cells = [r for r in study.rows if r["policy"] == pol and r["grid"] == "default"]
+        ok = sum(1 for r in cells if r["success_rate"] >= 0.95 and r["limit_violation_steps"] == 0)
+        full = limit is not None
         rows.append(
             row(
                 "robustness",
-                f"SCP-MPC worst-cell success ({worst['perturbation']} {worst['level']:g})",
-                100.0 * worst["success_rate"],
-                "%",
-                ">= 95 %" if limit is not None else "",
-                (worst["success_rate"] >= 0.95) if limit is not None else None,
+                f"{pol}: envelope cells with >= 95 % success and no actuator-limit violation",
+                float(ok),
+                f"of {len(cells)}",
+                f"{len(cells)} of {len(cells)}" if full else "",
+                (ok == len(cells)) if full else None,
             )
-        )
-        lim = sum(int(r["limit_violation_steps"]) for r in mpc)
-        rows.append(
-            row("robustness", "SCP-MPC actuator-limit violation steps", float(lim), "steps", "== 0", lim == 0)
         )
     return rows

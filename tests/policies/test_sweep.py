@@ -10,7 +10,7 @@ import pytest
 from policies.robustness import StudyConfig, run_cell
 from policies.sweep import cell_key, read_results, run_sweep
 
-CELLS = StudyConfig(policies=("pd_saturated",), grid={"delay": (1.0, 2.0), "push": (0.03,)}, goals=2).cells()
+CELLS = StudyConfig(policies=("pd_saturated",), grid={"delay": (1.0, 2.0), "push": (0.012,)}, goals=2).cells()
 
 
 def _metrics(records: list[dict]) -> list[tuple]:
