@@ -119,7 +119,8 @@ class StudyConfig:
         policies: policy specs (registered names or ``learned:PATH``).
         grid: perturbation name -> levels (a nominal level-0 cell per policy is always added).
         stress_grid: perturbation name -> breaking-point levels, run for ``stress_policies`` only.
-        stress_policies: policy specs of the stress grid.
+        stress_policies: policy specs of the stress grid; None: those of
+            :data:`DEFAULT_STRESS_POLICIES` that are in ``policies``.
         goals: size of the seeded goal suite (reset seeds goal_seed .. goal_seed + goals - 1).
         goal_seed: first reset seed.
         perturbation_seed: base seed of the perturbations' random parts.
@@ -131,7 +132,7 @@ class StudyConfig:
     policies: tuple[str, ...] = DEFAULT_POLICIES
     grid: Mapping[str, tuple[float, ...]] = field(default_factory=default_grid)
     stress_grid: Mapping[str, tuple[float, ...]] = field(default_factory=stress_grid)
-    stress_policies: tuple[str, ...] = DEFAULT_STRESS_POLICIES
+    stress_policies: tuple[str, ...] | None = None
     goals: int = 20
     goal_seed: int = 0
     perturbation_seed: int = 0
@@ -144,6 +145,9 @@ class StudyConfig:
 
         if not self.policies:
             raise ValueError("give at least one policy")
+        if self.stress_policies is None:
+            chosen = tuple(p for p in DEFAULT_STRESS_POLICIES if p in self.policies)
+            object.__setattr__(self, "stress_policies", chosen)
         if int(self.goals) != self.goals or self.goals < 1:
             raise ValueError(f"goals must be an integer >= 1, got {self.goals!r}")
         if not (0.0 < self.cvar_alpha <= 1.0):
@@ -187,7 +191,7 @@ class StudyConfig:
                     if float(lv) != 0.0:
                         cell = {"policy": pol, "perturbation": name, "level": float(lv), "grid": "default"}
                         out.append(tagged(pol, cell))
-        for pol in self.stress_policies:
+        for pol in self.stress_policies or ():
             for name, levels in self.stress_grid.items():
                 for lv in levels:
                     if float(lv) != 0.0:
@@ -412,7 +416,7 @@ class StudyResult:
         cfg["grid"] = {k: list(v) for k, v in self.config.grid.items()}
         cfg["stress_grid"] = {k: list(v) for k, v in self.config.stress_grid.items()}
         cfg["policies"] = list(self.config.policies)
-        cfg["stress_policies"] = list(self.config.stress_policies)
+        cfg["stress_policies"] = list(self.config.stress_policies or ())
         return {"config": cfg, "cells": self.rows}
 
     def write(

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from policies.robustness import (
     DEFAULT_POLICIES,
+    DEFAULT_STRESS_POLICIES,
     StudyConfig,
     cvar,
     default_grid,
@@ -44,7 +45,12 @@ def test_default_grid_is_big_enough() -> None:
     assert {"scp", "mpc", "mpc_robust", "pd", "pd_saturated", "learned:distilled_mpc", "learned:ppo"} <= set(
         DEFAULT_POLICIES
     )
-    assert set(cfg.stress_policies) <= set(cfg.policies)
+    assert set(cfg.stress_policies or ()) <= set(cfg.policies)
+    assert cfg.stress_policies == DEFAULT_STRESS_POLICIES
+    # a study of other policies runs the stress grid only for its own SCP-MPC variants
+    assert StudyConfig(policies=("pd_saturated",)).stress_policies == ()
+    assert StudyConfig(policies=("pd", "mpc_robust")).stress_policies == ("mpc_robust",)
+    assert all(c["policy"] == "pd_saturated" for c in StudyConfig(policies=("pd_saturated",)).cells())
 
 
 def test_a_level_cannot_be_in_both_grids() -> None:
