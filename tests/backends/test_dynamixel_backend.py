@@ -336,19 +336,23 @@ def test_fixed_schedule_catches_up_after_a_host_stall(hw_config: DynamixelConfig
         DynamixelBackend(cfg, dt=0.01, port=emu.port, log_path=tmp_path / "l.csv") as be,
     ):
         be.reset(X_START)
-        restarts = 0
-        for k in range(40):
-            if k == 10:
+        restarts, steps, late = 0, 0, 0.0
+        # 40 steps, then on until a cycle starts on time again: the VM's own stalls (up to ~160 ms) can
+        # add to the 45 ms one, and each late cycle catches up one period less its ~1 ms of work
+        while steps < 40 or (late >= 0.01 and steps < 400):
+            if steps == 10:
                 time.sleep(0.045)
             _, info = be.step(np.zeros(3))
             restarts += info["timing"]["restarts"]
+            late = info["timing"]["lateness_max_s"]
+            steps += 1
     log = _cycle_rows(tmp_path / "l.csv")
     slots = log["t_cycle"] - log["lateness_s"]
-    assert log["t_cycle"].size == 40
+    assert log["t_cycle"].size == steps
     if restarts == 0:  # (a scheduler stall of this machine beyond max_lag_s restarts the grid)
         np.testing.assert_allclose(np.diff(slots), 0.01, atol=3e-6)
     assert log["lateness_s"][10] > 0.03  # the step after the stall started late...
-    assert np.min(log["lateness_s"][-10:]) < 0.01  # ...and the loop got back onto its schedule
+    assert log["lateness_s"][-1] < 0.01  # ...and the loop got back onto its schedule
 
 
 def test_a_stall_longer_than_max_lag_restarts_the_schedule(

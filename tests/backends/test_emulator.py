@@ -23,10 +23,11 @@ STATE = ("Present_Load", "Present_Velocity", "Present_Position")
 
 @pytest.fixture
 def bus(emulator: EmulatorProcess, hw_config: DynamixelConfig) -> Iterator[MotorBus]:
-    # A long latency term (reply timeout 2 x 50 + 2 ms): the raw bus has no retries, and the emulator
-    # shares a virtual machine whose vCPUs are descheduled by the host for tens of ms at a time (an
-    # SDK-default 16 ms term, 34 ms timeout, timed out ~1 run in 10; a real bus has no such stalls).
-    b = MotorBus(emulator.port, hw_config.baudrate, hw_config.ids, latency_ms=50.0)
+    # A long latency term (reply timeout 2 x 150 + 2 ms): the raw bus has no retries, and the emulator
+    # shares a virtual machine whose vCPUs are descheduled by the host for up to ~160 ms at a time (an
+    # SDK-default 16 ms term, 34 ms timeout, timed out ~1 run in 10; 50 ms, a 102 ms timeout, still
+    # timed out in one CI run of many; a real bus has no such stalls).
+    b = MotorBus(emulator.port, hw_config.baudrate, hw_config.ids, latency_ms=150.0)
     b.open()
     for i in hw_config.ids:
         b.write("Return_Delay_Time", i, 0)
