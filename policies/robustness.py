@@ -97,6 +97,23 @@ DEFAULT_STRESS_POLICIES = ("mpc", "mpc_offset_free", "mpc_kf", "mpc_robust", "mp
 DEFAULT_ENV_KWARGS: dict[str, Any] = {"gravity": "mars"}
 
 
+def default_stress_policies(policies: Sequence[str]) -> tuple[str, ...]:
+    """The stress-grid policies of a study of ``policies``: those of :data:`DEFAULT_STRESS_POLICIES` in it."""
+    return tuple(p for p in DEFAULT_STRESS_POLICIES if p in policies)
+
+
+#: The issue's target per envelope cell: at least this success rate, and no actuator-limit violation.
+TARGET_SUCCESS = 0.95
+
+
+def meets_target(row: Mapping[str, Any], winnable_only: bool = False) -> bool:
+    """Whether a cell's metrics ``row`` meet the target (>= :data:`TARGET_SUCCESS` success and zero
+    actuator-limit violation steps); ``winnable_only`` counts only episodes some admissible input could
+    have won (``success_rate_recoverable``, where the study judged it)."""
+    rate = row.get("success_rate_recoverable", row["success_rate"]) if winnable_only else row["success_rate"]
+    return bool(rate >= TARGET_SUCCESS and row["limit_violation_steps"] == 0)
+
+
 def default_grid() -> dict[str, tuple[float, ...]]:
     """Every registered perturbation at its three default (envelope) levels (see the catalogue)."""
     from reachboom_gym.perturbations import PERTURBATIONS
@@ -119,8 +136,7 @@ class StudyConfig:
         policies: policy specs (registered names or ``learned:PATH``).
         grid: perturbation name -> levels (a nominal level-0 cell per policy is always added).
         stress_grid: perturbation name -> breaking-point levels, run for ``stress_policies`` only.
-        stress_policies: policy specs of the stress grid; None: those of
-            :data:`DEFAULT_STRESS_POLICIES` that are in ``policies``.
+        stress_policies: policy specs of the stress grid; None: :func:`default_stress_policies`.
         goals: size of the seeded goal suite (reset seeds goal_seed .. goal_seed + goals - 1).
         goal_seed: first reset seed.
         perturbation_seed: base seed of the perturbations' random parts.
@@ -146,8 +162,7 @@ class StudyConfig:
         if not self.policies:
             raise ValueError("give at least one policy")
         if self.stress_policies is None:
-            chosen = tuple(p for p in DEFAULT_STRESS_POLICIES if p in self.policies)
-            object.__setattr__(self, "stress_policies", chosen)
+            object.__setattr__(self, "stress_policies", default_stress_policies(self.policies))
         if int(self.goals) != self.goals or self.goals < 1:
             raise ValueError(f"goals must be an integer >= 1, got {self.goals!r}")
         if not (0.0 < self.cvar_alpha <= 1.0):
@@ -746,6 +761,11 @@ def _mpc_policies(study: StudyResult, grid: str | None = "default") -> list[str]
     return [p for p in _policies_of(study, grid) if p.startswith("mpc")]
 
 
+def _envelope_rows(study: StudyResult, policy: str) -> list[dict[str, Any]]:
+    """``policy``'s cells of the default grid (the envelope, nominal included)."""
+    return [r for r in study.rows if r["policy"] == policy and _in(r, "default")]
+
+
 def _md_target(study: StudyResult) -> list[str]:
     lines = [
         "",
@@ -759,14 +779,9 @@ def _md_target(study: StudyResult) -> list[str]:
         "|---|---|---|---|",
     ]
     for pol in _mpc_policies(study):
-        rows = [r for r in study.rows if r["policy"] == pol and _in(r, "default")]
-        ok = [r for r in rows if r["success_rate"] >= 0.95 and r["limit_violation_steps"] == 0]
-        rec = [
-            r
-            for r in rows
-            if r.get("success_rate_recoverable", r["success_rate"]) >= 0.95
-            and r["limit_violation_steps"] == 0
-        ]
+        rows = _envelope_rows(study, pol)
+        ok = [r for r in rows if meets_target(r)]
+        rec = [r for r in rows if meets_target(r, winnable_only=True)]
         below = [
             f"{r['perturbation']} {_fmt_level(r['level'])} ({r['success_rate']:.0%}; "
             f"{r.get('success_rate_recoverable', r['success_rate']):.0%})"
@@ -776,7 +791,7 @@ def _md_target(study: StudyResult) -> list[str]:
         lines.append(
             f"| {pol} | {len(ok)} / {len(rows)} | {len(rec)} / {len(rows)} | {', '.join(below) or '–'} |"
         )
-    return lines + _md_safety(study)
+    return lines
 
 
 def _md_safety(study: StudyResult) -> list[str]:
@@ -793,7 +808,7 @@ def _md_safety(study: StudyResult) -> list[str]:
         "|---|---|---|---|---|---|",
     ]
     for pol in _mpc_policies(study):
-        rows = [r for r in study.rows if r["policy"] == pol and _in(r, "default")]
+        rows = _envelope_rows(study, pol)
         if not rows:
             continue
         clean = sum(1 for r in rows if r["failure_rate"] == 0.0)
@@ -963,7 +978,7 @@ def study_summary_markdown(
         n = sum(1 for r in study.rows if _in(r, grid))
         if span is not None and n:
             lines.append(f"{what}: {n} cells in {span:.0f} s of wall time on {os.cpu_count()} cores.")
-    body = _md_success(study) + _md_target(study) + _md_stress_table(study)
+    body = _md_success(study) + _md_target(study) + _md_safety(study) + _md_stress_table(study)
     lines += [ln.replace("## ", "### ", 1) if ln.startswith("## ") else ln for ln in body]
     keep = ("robustness_success", "robustness_breaking_points")
     figs = [f for f in figures if Path(f).stem in keep]
@@ -982,7 +997,13 @@ def study_markdown(
     wall_time_s: float | None = None,
 ) -> str:
     """The markdown report: setup, the perturbations, a success table, the MPC verdict, all metrics."""
-    lines = _md_header(study, wall_time_s) + _md_success(study) + _md_target(study) + _md_breakdowns(study)
+    lines = (
+        _md_header(study, wall_time_s)
+        + _md_success(study)
+        + _md_target(study)
+        + _md_safety(study)
+        + _md_breakdowns(study)
+    )
     lines += _md_stress(study)
     if figures:
         lines += ["", "## Figures", ""]

@@ -29,9 +29,9 @@ from pathlib import Path
 from policies.robustness import (
     DEFAULT_ENV_KWARGS,
     DEFAULT_POLICIES,
-    DEFAULT_STRESS_POLICIES,
     StudyConfig,
     default_grid,
+    default_stress_policies,
     run_study,
     stress_grid,
 )
@@ -55,7 +55,7 @@ def build_config(args: argparse.Namespace) -> StudyConfig:
     policies = [p for p in args.policies.split(",") if p] + [f"learned:{p}" for p in args.learned]
     stress = {} if args.levels or args.no_stress else {n: v for n, v in stress_grid().items() if n in names}
     if args.stress_policies is None:
-        stress_policies = [p for p in DEFAULT_STRESS_POLICIES if p in policies]
+        stress_policies = list(default_stress_policies(policies))
     else:
         stress_policies = [p for p in args.stress_policies.split(",") if p]
     env_kwargs = dict(DEFAULT_ENV_KWARGS)

@@ -18,7 +18,7 @@ from reachboom_gym.benchmarks import Row, row
 
 
 def run(budget: str) -> list[Row]:
-    from policies.robustness import StudyConfig, run_study
+    from policies.robustness import StudyConfig, meets_target, run_study
 
     if budget == "small":
         cfg = StudyConfig(
@@ -47,7 +47,7 @@ def run(budget: str) -> list[Row]:
     ]
     for pol in (p for p in cfg.policies if p.startswith("mpc")):
         cells = [r for r in study.rows if r["policy"] == pol and r["grid"] == "default"]
-        ok = sum(1 for r in cells if r["success_rate"] >= 0.95 and r["limit_violation_steps"] == 0)
+        ok = sum(1 for r in cells if meets_target(r))
         full = limit is not None
         rows.append(
             row(

@@ -17,6 +17,7 @@ from policies.robustness import (
     cvar,
     default_grid,
     make_study_policy,
+    meets_target,
     run_cell,
     run_study,
     stress_grid,
@@ -51,6 +52,15 @@ def test_default_grid_is_big_enough() -> None:
     assert StudyConfig(policies=("pd_saturated",)).stress_policies == ()
     assert StudyConfig(policies=("pd", "mpc_robust")).stress_policies == ("mpc_robust",)
     assert all(c["policy"] == "pd_saturated" for c in StudyConfig(policies=("pd_saturated",)).cells())
+
+
+def test_the_target_is_95_percent_and_no_actuator_limit_violation() -> None:
+    cell = {"success_rate": 0.95, "limit_violation_steps": 0}
+    assert meets_target(cell) and not meets_target({**cell, "success_rate": 0.9})
+    assert not meets_target({**cell, "limit_violation_steps": 1})
+    lost = {"success_rate": 0.9, "success_rate_recoverable": 1.0, "limit_violation_steps": 0}
+    assert not meets_target(lost) and meets_target(lost, winnable_only=True)
+    assert meets_target(cell, winnable_only=True)  # no bound judged: every episode counts
 
 
 def test_a_level_cannot_be_in_both_grids() -> None:
