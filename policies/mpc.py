@@ -166,6 +166,7 @@ class MPCPolicy(BasePolicy):
         min_arrival_steps: int = 1,
         disturbance_gain: float = 0.0,
         cold_weights: tuple[float, ...] | None = None,
+        speed_margin: float | None = None,
         **overrides: Any,
     ) -> MPCPolicy:
         """MPC with a planner from the env's config; horizon N = round(horizon_s / dt) unless ``N`` given.
@@ -175,8 +176,11 @@ class MPCPolicy(BasePolicy):
             horizon_s: horizon in seconds (default the paper's 10 s).
             iterations_per_step, cold_iterations, brake_gain, arrival, min_arrival_steps,
                 disturbance_gain, cold_weights: as in the constructor.
-            **overrides: :class:`ScpConfig` fields. For torque models the planner's joint-speed
-                limits are backed off by :data:`TORQUE_MPC_SPEED_MARGIN` unless ``params`` is given.
+            speed_margin: relative back-off of the planner's joint-speed limits, in [0, 1) (it plans to
+                (1 - speed_margin) qd_max; they bind only with ``speed_limits``, on by default for torque
+                models); None: :data:`TORQUE_MPC_SPEED_MARGIN` for torque models, 0 for ``accel``.
+                Ignored when ``params`` is given.
+            **overrides: :class:`ScpConfig` fields.
         """
         cfg = env_config(env)
         if not (np.isfinite(horizon_s) and horizon_s > 0):
@@ -190,7 +194,12 @@ class MPCPolicy(BasePolicy):
             overrides.setdefault("substeps", max(1, int(np.ceil(cfg.dt / TORQUE_MPC_SUBSTEP_S - 1e-9))))
             if overrides.get("solver", "piqp") == "piqp":
                 overrides.setdefault("solver_eps", TORQUE_MPC_QP_EPS)
-            qd_max = (1.0 - TORQUE_MPC_SPEED_MARGIN) * np.asarray(cfg.params.qd_max)
+        if speed_margin is None:
+            speed_margin = TORQUE_MPC_SPEED_MARGIN if cfg.dynamics in TORQUE_MODELS else 0.0
+        if not (0.0 <= speed_margin < 1.0):
+            raise ValueError(f"speed_margin must be in [0, 1), got {speed_margin!r}")
+        if speed_margin > 0.0:
+            qd_max = (1.0 - speed_margin) * np.asarray(cfg.params.qd_max)
             overrides.setdefault("params", cfg.params.replace(qd_max=tuple(qd_max)))
         planner = SCPPlanner(ScpConfig.from_env_config(cfg, **overrides))
         return cls(

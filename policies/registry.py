@@ -28,13 +28,8 @@ ROBUST_DELAYS = (0, 1, 2, 3)
 ROBUST_SPEED_MARGIN = 0.1
 
 
-def _robust_speed_limited(env: Any, **kw: Any) -> Any:
-    """``mpc_robust``'s filter bank around the speed-limited MPC, planning to (1 - margin) qd_max."""
-    from policies.base import env_config
-
-    p = env_config(env).params
-    kw.setdefault("params", p.replace(qd_max=tuple((1.0 - ROBUST_SPEED_MARGIN) * v for v in p.qd_max)))
-    inner = MPCPolicy.from_env(env, speed_limits=True, **kw)
+def _robust_bank(env: Any, inner: Any) -> EstimatingPolicy:
+    """``inner`` behind the delay bank with speed-cap identification (``mpc_robust``'s estimator)."""
     return EstimatingPolicy.from_env(env, inner, delays=ROBUST_DELAYS, identify_rate_caps=True)
 
 
@@ -48,11 +43,11 @@ _REGISTRY: dict[str, PolicyFactory] = {
     # SCP-MPC planning from a Kalman filter bank's estimate (policies.estimation.DelayBank): actuation
     # delay 0-3 periods identified online (MMAE) and predicted through (Smith predictor), joint speed
     # caps identified online, offset-free (input disturbance estimated and compensated)
-    "mpc_robust": lambda env, **kw: EstimatingPolicy.from_env(
-        env, MPCPolicy.from_env(env, **kw), delays=ROBUST_DELAYS, identify_rate_caps=True
-    ),
+    "mpc_robust": lambda env, **kw: _robust_bank(env, MPCPolicy.from_env(env, **kw)),
     # the same bank around the speed-limited MPC, with the speed limits backed off (ROBUST_SPEED_MARGIN)
-    "mpc_robust_speed_limited": _robust_speed_limited,
+    "mpc_robust_speed_limited": lambda env, **kw: _robust_bank(
+        env, MPCPolicy.from_env(env, speed_limits=True, speed_margin=ROBUST_SPEED_MARGIN, **kw)
+    ),
     # the same filter without the disturbance compensation (state estimation only)
     "mpc_kf": lambda env, **kw: EstimatingPolicy.from_env(
         env, MPCPolicy.from_env(env, **kw), compensate=False

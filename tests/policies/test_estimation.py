@@ -233,6 +233,10 @@ def test_mpc_robust_speed_limited_keeps_the_true_speeds_within_the_backed_off_li
     assert peaks["mpc_robust"].max() > 1.0  # the unlimited plan deploys the boom beyond its no-load speed
     robust = make_policy("mpc_robust_speed_limited", env)
     assert isinstance(robust, EstimatingPolicy) and robust.inner.planner.config.speed_limits
+    planned = np.asarray(robust.inner.planner.config.params.qd_max)
+    np.testing.assert_allclose(planned, (1.0 - ROBUST_SPEED_MARGIN) * qd_max, rtol=1e-15)
+    with pytest.raises(ValueError, match="speed_margin"):
+        MPCPolicy.from_env(env, speed_margin=1.0)
 
 
 def test_registry_entries_and_bad_wrapper_inputs() -> None:
