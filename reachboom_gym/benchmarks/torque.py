@@ -365,7 +365,7 @@ def write_results(configs: dict[str, dict[str, list[dict[str, Any]]]], rows: lis
         json.dumps({"summary": summaries, "rows": rows, "cases": configs}, indent=1)
     )
     lines = [
-        "# Torque-model SCP: convergence suite and speed",
+        "## Torque-model SCP: convergence suite and speed",
         "",
         f"Seeded suite (seed 6): random start/goal pairs holdable with {int(HOLD_MARGIN * 100)} % of the",
         f"XL430 torques, `lagrangian` model, <= {MAX_ITERATIONS} SCP iterations (linearizations) from",
