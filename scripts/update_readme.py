@@ -86,7 +86,11 @@ def _pct(rate: float) -> str:
 def _demo(results_dir: Path) -> str:
     parts = []
     for name, m in _load(results_dir, "demo/demo.json")["metrics"].items():
-        reach = f"{m['time_to_goal_mean']:.1f} s" if m["success_rate"] == 1 else f"{_pct(m['success_rate'])} success"
+        reach = (
+            f"{m['time_to_goal_mean']:.1f} s"
+            if m["success_rate"] == 1
+            else f"{_pct(m['success_rate'])} success"
+        )
         beyond = m["limit_violation_steps"]
         parts.append(f"{name} {reach}" + (f" ({beyond} steps beyond the actuator limits)" if beyond else ""))
     return "time to the goal: " + ", ".join(parts)
@@ -125,7 +129,9 @@ def _torque(results_dir: Path) -> str:
 def _robustness(results_dir: Path) -> str:
     from policies.robustness import meets_target
 
-    cells = [c for c in _load(results_dir, "robustness.json")["cells"] if c.get("grid", "default") == "default"]
+    cells = [
+        c for c in _load(results_dir, "robustness.json")["cells"] if c.get("grid", "default") == "default"
+    ]
     pols = dict.fromkeys(c["policy"] for c in cells if c["policy"].startswith("mpc"))
     met = {p: sum(meets_target(c) for c in cells if c["policy"] == p) for p in pols}
     totals = {sum(c["policy"] == p for c in cells) for p in pols}
@@ -257,7 +263,9 @@ def main(argv: list[str] | None = None) -> int:
         if not page.is_file() or not page.is_relative_to(root):
             ap.error(f"page {page} is not a file under the root {root}")
         new, missing = render(page, root, results_dir)
-        problems += [f"{page.relative_to(root)}: no docs/results/{name}.md for block {name!r}" for name in missing]
+        problems += [
+            f"{page.relative_to(root)}: no docs/results/{name}.md for block {name!r}" for name in missing
+        ]
         problems += page_problems(page, new, root, results_dir)
         if new != page.read_text():
             stale.append(page)
