@@ -1,7 +1,8 @@
 """One policy interface, shaped like stable-baselines3's ``BasePolicy.predict``.
 
 ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)`` takes one
-observation (15,) or a batch (B, 15) (layout :data:`reachboom_gym.config.OBS_SLICES`), resets the
+observation (15,) or a batch (B, 15) (layout :data:`reachboom_gym.config.OBS_SLICES`), or the Dict
+observation of ``ReachBoomGoal-v0`` (its ``observation`` entry holds the same 15 floats), resets the
 per-environment memory of rows whose ``episode_start`` is True, calls the subclass's ``_predict`` on the
 batch and clips to the actuator limits when asked. Subclasses implement ``_predict`` (and, if they keep
 memory per environment, ``_reset_index``). So SB3's ``evaluate_policy`` and our evaluation harness run
@@ -11,6 +12,7 @@ PD, SCP and MPC exactly as they run SB3 models.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -30,6 +32,23 @@ def env_config(env: Any) -> EnvConfig:
     if not isinstance(cfg, EnvConfig):
         raise ValueError(f"from_env needs an env whose unwrapped.config is an EnvConfig, got {type(cfg)!r}")
     return cfg
+
+
+def observation_array(observation: Any) -> FloatArray:
+    """The 15-float observation(s) (..., 15) as float64 from an array or a goal env's Dict observation.
+
+    ``ReachBoomGoal-v0`` observes ``{"observation": (..., 15), "achieved_goal": (..., 3), "desired_goal":
+    (..., 3)}``; its ``observation`` entry is the whole ReachBoom observation, so that entry is returned.
+    Raises ValueError for a mapping without an ``observation`` entry. Shapes are checked by the caller.
+    """
+    if isinstance(observation, Mapping):
+        if "observation" not in observation:
+            raise ValueError(
+                f"a Dict observation needs an 'observation' entry (ReachBoomGoal-v0's), got keys "
+                f"{sorted(observation)}"
+            )
+        observation = observation["observation"]
+    return np.asarray(observation, dtype=float)
 
 
 class BasePolicy(ABC):
@@ -62,7 +81,8 @@ class BasePolicy(ABC):
         """Actions for one observation (15,) or a batch (B, 15).
 
         Args:
-            observation: observations (layout ``OBS_SLICES``).
+            observation: observations (layout ``OBS_SLICES``), or a ``ReachBoomGoal-v0`` Dict observation
+                (see :func:`observation_array`).
             state: recurrent state (unused; returned as given).
             episode_start: (B,) booleans; rows that start an episode have their memory reset.
             deterministic: unused (every policy here is deterministic).
@@ -70,7 +90,7 @@ class BasePolicy(ABC):
         Returns:
             (actions (3,) or (B, 3) float64 in the action's units, state).
         """
-        obs = np.asarray(observation, dtype=float)
+        obs = observation_array(observation)
         single = obs.ndim == 1
         batch = obs.reshape(1, -1) if single else obs
         if batch.ndim != 2 or batch.shape[1] != OBS_SIZE:

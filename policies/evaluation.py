@@ -27,6 +27,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from policies.base import observation_array
 from reachboom_gym.config import PAPER_REACH_GOAL, PAPER_REACH_INIT, split_observation
 
 FloatArray = NDArray[np.float64]
@@ -128,7 +129,8 @@ def run_episode(
     """Run ``policy`` for one episode of ``env``.
 
     Args:
-        env: a ReachBoom env.
+        env: a ReachBoom env; ``ReachBoomGoal-v0``'s Dict observations are passed to the policy as they
+            are (the policies here accept them, see :func:`policies.base.observation_array`).
         policy: anything with SB3's ``predict`` (``reset()`` is called first if it has one).
         episode: the reset seed and options.
         name: the policy's name in the record.
@@ -144,7 +146,7 @@ def run_episode(
         policy.reset()
     cfg = env.unwrapped.config  # type: ignore[attr-defined]
     dt, r_diag = float(cfg.dt), np.asarray(cfg.R, dtype=float)
-    o = split_observation(obs)
+    o = split_observation(observation_array(obs))
     states, p_ee = [np.r_[o["q"], o["qd"]]], [np.asarray(info["p_ee"], float)]
     req: list[FloatArray] = []
     app: list[FloatArray] = []
@@ -160,7 +162,7 @@ def run_episode(
         done = ended or bool(truncated) or (max_steps is not None and len(req) + 1 >= max_steps)
         req.append(np.asarray(info["requested_action"], float))
         app.append(np.asarray(info["applied_action"], float))
-        o = split_observation(obs)
+        o = split_observation(observation_array(obs))
         states.append(np.r_[o["q"], o["qd"]])
         p_ee.append(np.asarray(info["p_ee"], float))
         if hasattr(policy, "last_info"):
@@ -168,6 +170,7 @@ def run_episode(
         if info["is_success"] and not success:
             success, t_goal = True, len(req) * dt
     r_arr, a_arr = np.array(req), np.array(app)
+    last = split_observation(observation_array(obs))
     lim = np.asarray(cfg.u_max, dtype=float)
     return EpisodeRecord(
         policy=name,
@@ -185,7 +188,7 @@ def run_episode(
         p_ee=np.array(p_ee) if keep_trajectory else None,
         requested=r_arr if keep_trajectory else None,
         applied=a_arr if keep_trajectory else None,
-        goal=np.asarray(split_observation(obs)["p_goal"], float) if keep_trajectory else None,
+        goal=np.asarray(last["p_goal"], float) if keep_trajectory else None,
         policy_info=pinfo if keep_trajectory and pinfo else None,
     )
 

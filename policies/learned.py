@@ -15,6 +15,9 @@ Sources it loads (:meth:`LearnedPolicy.load`):
 - any ``torch.nn.Module`` (passed in, or a whole-module ``.pt``) mapping float observations (B, 15) to
   physical actions (B, 3);
 - a shipped-model folder (``policies/models/<name>/``) with a ``config.json`` naming its files.
+
+Loading needs the ``rl`` extra (SB3 and torch); without it :meth:`LearnedPolicy.load` raises
+:class:`reachboom_gym.cli.MissingDependency` (a ``ModuleNotFoundError``) naming ``pip install -e ".[rl]"``.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from policies.base import BasePolicy, FloatArray, env_config
+from reachboom_gym.cli import require
 from reachboom_gym.config import OBS_SLICES
 
 #: Folder of the models shipped with the package.
@@ -207,6 +211,7 @@ class LearnedPolicy(BasePolicy):
         if (path is None) == (module is None):
             raise ValueError("give exactly one of path (a model file or folder) and module (a torch module)")
         if module is not None:
+            require("torch", "a torch-module policy")
             return cls(
                 torch_actor(module), u_max, name or type(module).__name__, clip=not _bounded(module, u_max)
             )
@@ -234,6 +239,8 @@ class LearnedPolicy(BasePolicy):
             return cls._load_folder(p, u_max, name)
         if not p.is_file():
             raise ValueError(f"no model at {path!r} (expected a .zip, a .pt or a model folder)")
+        if p.suffix in (".zip", ".pt"):  # the rl extra, with its pip hint if absent
+            require("stable_baselines3" if p.suffix == ".zip" else "torch", f"loading the model {p}")
         if p.suffix == ".zip":
             if vecnormalize is None:
                 vn_path = _find_vecnormalize(p)

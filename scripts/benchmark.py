@@ -1,10 +1,15 @@
 """Speed and memory targets of the project: prints a table and writes JSON.
 
-Usage: ``python scripts/benchmark.py [--budget small|full] [--suites model,env,...] [--out FILE]``.
-At the full budget (without ``--md``) the suites run replace their rows in ``docs/results/benchmark.json``
-and the table ``docs/results/benchmark.md`` is written from all stored suites, each with its run time
-and load average, so one suite can be re-measured without re-running the others.
+Usage: ``python scripts/benchmark.py [--budget small|full] [--suites model,env,...] [--docs] [--out FILE]``.
 Each suite is a module in ``reachboom_gym.benchmarks``; ratios are measured side by side in one run.
+
+Writes this run's rows to ``out/benchmark/rows.json`` (``--out``). At the full budget (without ``--md``)
+the suites run also replace their rows in the results folder's ``benchmark.json`` and its table
+``benchmark.md`` is written from all stored suites, each with its run time and load average, so one
+suite can be re-measured without re-running the others; the torque suites write their own tables there
+too (``torque.*``, ``torque_mpc.*``). The results folder is ``out/benchmark/`` (git-ignored) by default
+and the tracked ``docs/results/`` with ``--docs`` (full budget only). All suites at the full budget:
+about an hour on 2 cores; ``--budget small`` (CI) a few minutes.
 """
 
 from __future__ import annotations
@@ -18,7 +23,12 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
+from reachboom_gym import cli
 from reachboom_gym.benchmarks import load_suite, suite_names
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT_DIR = Path("out/benchmark")
+DOCS_DIR = ROOT / "docs" / "results"
 
 
 def markdown_table(rows: list[dict], meta: dict) -> str:
@@ -65,25 +75,62 @@ def merge_results(store: Path, rows: list[dict], suites: dict[str, dict]) -> tup
     return merged, facts
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (see the module docstring)."""
+    ap = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0],
+        epilog=__doc__.split("\n\n", 1)[1].strip(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("--budget", choices=("small", "full"), default="full")
     ap.add_argument("--suites", default=",".join(suite_names()), help="comma-separated suite names")
-    ap.add_argument("--out", type=Path, default=Path("out/benchmark.json"))
+    ap.add_argument("--docs", action="store_true", help="results folder docs/results/ (full budget only)")
+    ap.add_argument("--out", type=Path, default=None, help=f"this run's rows (default {OUT_DIR}/rows.json)")
     ap.add_argument(
         "--md",
         type=Path,
         default=None,
-        help="markdown table (default docs/results/benchmark.md at --budget full)",
+        help="markdown table of this run only (default: the results folder's benchmark.md at --budget full)",
     )
+    return ap
+
+
+def output_paths(args: argparse.Namespace) -> dict[str, Path]:
+    """Where this run writes: ``rows`` (this run), ``results`` (folder of the stored tables), ``md``."""
+    results = DOCS_DIR if args.docs else OUT_DIR
+    paths = {"rows": args.out if args.out is not None else OUT_DIR / "rows.json", "results": results}
+    if args.md is not None or args.budget == "full":
+        paths["md"] = args.md if args.md is not None else results / "benchmark.md"
+    return paths
+
+
+@cli.main
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
     args = ap.parse_args(argv)
     names = [s for s in args.suites.split(",") if s]
     unknown = sorted(set(names) - set(suite_names()))
     if unknown:
         ap.error(f"unknown suites {unknown}; accepted: {suite_names()}")
+    if args.docs and args.budget != "full":
+        ap.error(f"--docs records the full budget's measurements; got --budget {args.budget}")
+    paths = output_paths(args)
+    # The torque suites write their tables to REACHBOOM_RESULTS (unless the caller chose a folder).
+    chosen = os.environ.get("REACHBOOM_RESULTS")
+    os.environ["REACHBOOM_RESULTS"] = chosen or str(paths["results"])
+    try:
+        return _run(names, args.budget, paths, args.md is None)
+    finally:
+        if chosen is None:
+            del os.environ["REACHBOOM_RESULTS"]
+
+
+def _run(names: list[str], budget: str, paths: dict[str, Path], merge: bool) -> int:
+    """Run the suites ``names``; write the rows, and the table (merged into the store if ``merge``)."""
+    out = paths["rows"]
     rows = []
     ran: dict[str, dict] = {}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
     print(f"{'suite':<10} {'benchmark':<58} {'value':>12} {'unit':<8} {'target':<14} ok")
     for name in names:
         t0 = time.perf_counter()
@@ -91,25 +138,25 @@ def main(argv: list[str] | None = None) -> int:
             "when": datetime.now(UTC).strftime("%Y-%m-%d %H:%M"),
             "load": os.getloadavg()[0],
         }
-        for r in load_suite(name)(args.budget):
+        for r in load_suite(name)(budget):
             rows.append(r)
             ok = {True: "yes", False: "NO", None: "-"}[r["ok"]]
             print(
                 f"{r['suite']:<10} {r['name']:<58} {r['value']:>12.4g} {r['unit']:<8} {r['target']:<14} {ok}"
             )
-            args.out.write_text(json.dumps({"budget": args.budget, "rows": rows}, indent=2))
+            out.write_text(json.dumps({"budget": budget, "rows": rows}, indent=2))
         print(f"# suite {name} took {time.perf_counter() - t0:.1f} s", file=sys.stderr)
-    meta = {"python": platform.python_version(), "machine": platform.machine(), "budget": args.budget}
-    args.out.write_text(json.dumps({**meta, "rows": rows}, indent=2))
-    md = args.md or (Path("docs/results/benchmark.md") if args.budget == "full" else None)
+    meta = {"python": platform.python_version(), "machine": platform.machine(), "budget": budget}
+    out.write_text(json.dumps({**meta, "rows": rows}, indent=2))
+    md = paths.get("md")
     if md is not None:
         table_rows, facts = rows, ran
-        if args.md is None:  # the README's table: this run's suites replace theirs, the rest are kept
+        if merge:  # the README's table: this run's suites replace theirs, the rest are kept
             table_rows, facts = merge_results(md.with_suffix(".json"), rows, ran)
         md.parent.mkdir(parents=True, exist_ok=True)
         md.write_text(markdown_table(table_rows, {**meta, "suites": facts}))
         print(f"wrote {md}")
-    print(f"wrote {args.out}")
+    print(f"wrote {out}")
     return 0
 
 

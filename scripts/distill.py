@@ -2,10 +2,14 @@
 
 A thin front over :func:`policies.distill.distill`: writes ``<out>/model.pt`` (weights), ``config.json``
 (settings, history, wall time) and ``history.csv`` (validation success and effort after BC and after
-every DAgger round, written as the run goes), and prints the history table.
+every DAgger round, written as the run goes), and prints the history table. Needs the ``rl`` extra
+(torch): ``pip install -e ".[rl]"``.
+
+Writes to ``out/distilled_mpc/`` (git-ignored) by default; ``--ship`` writes the shipped student's
+folder ``policies/models/distilled_mpc/`` instead (tracked), ``--out DIR`` any folder.
 
 Examples:
-    python scripts/distill.py --out policies/models/distilled_mpc           # the shipped student
+    python scripts/distill.py --ship                                        # the shipped student
     python scripts/distill.py --out /tmp/student --bc-episodes 3 --dagger-iterations 1 \\
         --dagger-episodes 2 --bc-epochs 5 --dagger-epochs 5 --val-episodes 2   # smoke
 """
@@ -19,15 +23,31 @@ import sys
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
 
-from policies.distill import DistillConfig, config_dict, distill, save_student  # noqa: E402
+from reachboom_gym import cli  # noqa: E402
+
+OUT_DIR = Path("out/distilled_mpc")
+SHIP_DIR = ROOT / "policies" / "models" / "distilled_mpc"
 
 
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (see the module docstring); imports torch (the ``rl`` extra)."""
+    cli.require("torch", "distilling")
+    from policies.distill import DistillConfig
+
     d = DistillConfig()
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--out", default="policies/models/distilled_mpc", help="output folder")
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n")[0],
+        epilog=__doc__.split("\n\n", 2)[2].strip(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--out", type=Path, default=None, help=f"output folder (default {OUT_DIR})")
+    where.add_argument(
+        "--ship", action="store_true", help=f"write the shipped model's {SHIP_DIR.relative_to(ROOT)}/"
+    )
     p.add_argument("--env-id", default=d.env_id)
     p.add_argument("--hidden", type=int, nargs="+", default=list(d.hidden))
     for name in (
@@ -44,11 +64,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--beta0", type=float, default=d.beta0)
     p.add_argument("--lr", type=float, default=d.lr)
     p.add_argument("--no-progress", action="store_true")
-    return p.parse_args(argv)
+    return p
 
 
+def output_paths(args: argparse.Namespace) -> dict[str, Path]:
+    """Where this run writes: ``{"dir": ...}``."""
+    return {"dir": args.out if args.out is not None else SHIP_DIR if args.ship else OUT_DIR}
+
+
+@cli.main
 def main(argv: list[str] | None = None) -> int:
-    a = parse_args(argv)
+    a = build_parser().parse_args(argv)
+    from policies.distill import DistillConfig, config_dict, distill, save_student
+
     cfg = DistillConfig(
         env_id=a.env_id,
         hidden=tuple(a.hidden),
@@ -63,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         val_episodes=a.val_episodes,
         seed=a.seed,
     )
-    out = Path(a.out)
+    out = output_paths(a)["dir"]
     out.mkdir(parents=True, exist_ok=True)
     hist_path = out / "history.csv"
     hist_path.unlink(missing_ok=True)

@@ -1,12 +1,15 @@
 """Which goals the XL430-driven boom can hold (and so reach quasi-statically) under each gravity preset.
 
-Usage: ``python scripts/feasibility.py [--gravity earth,mars,moon,zero] [--grid 91] [--out docs/results]``.
+Usage: ``python scripts/feasibility.py [--gravity earth,mars,moon,zero] [--grid 91] [--docs | --out DIR]``.
 For every boom direction (azimuth, elevation) it computes the longest boom length whose gravity load
 the actuators can hold at rest (XL430 stall torque on the gimbals, boom force limit, and the static
 bending moment below the buckling moment; :func:`reachboom_gym.model.safety.max_holdable_length`).
 A goal at or below that length is also reachable from the retracted start (rotate retracted, then
 extend: every point of that path is holdable). Writes ``feasibility.png`` (one map per preset) and
-``feasibility.{json,md}`` into ``--out`` and prints a table.
+``feasibility.{json,md}`` and prints a table.
+
+Writes to ``out/feasibility/`` (git-ignored) by default; ``--docs`` writes the tracked
+``docs/results/feasibility.{png,json,md}`` instead; ``--out DIR`` any folder. About 10 s.
 """
 
 from __future__ import annotations
@@ -18,10 +21,14 @@ from typing import Any
 
 import numpy as np
 
+from reachboom_gym import cli
 from reachboom_gym.model import GRAVITY_PRESETS, BoomParams, inverse_kinematics
 from reachboom_gym.model.safety import is_holdable, max_holdable_length
 from reachboom_gym.plotting import save_figure
 
+ROOT = Path(__file__).resolve().parents[1]
+OUT_DIR = Path("out/feasibility")
+DOCS_DIR = ROOT / "docs" / "results"
 PAPER_GOAL = np.array([0.5, 0.5, 1.5])
 
 
@@ -87,22 +94,40 @@ def _plot(maps: list[dict[str, Any]], path: Path) -> None:
     save_figure(fig, path, bbox_inches="tight")
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (see the module docstring)."""
+    ap = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], epilog=__doc__.split("\n\n")[-1].strip()
+    )
     ap.add_argument("--gravity", default=",".join(GRAVITY_PRESETS), help="comma-separated presets")
     ap.add_argument("--grid", type=int, default=91, help="elevation samples (azimuth gets 2x)")
     ap.add_argument("--samples", type=int, default=20000, help="Monte Carlo goals for volume fractions")
-    ap.add_argument("--out", type=Path, default=Path("docs/results"))
+    ap.add_argument("--docs", action="store_true", help=f"write to {DOCS_DIR.relative_to(ROOT)}/")
+    ap.add_argument("--out", type=Path, default=None, help=f"output folder (default {OUT_DIR})")
+    return ap
+
+
+def output_paths(args: argparse.Namespace) -> dict[str, Path]:
+    """Where this run writes: ``{"dir": ...}`` (feasibility.png, .json, .md)."""
+    return {"dir": args.out if args.out is not None else DOCS_DIR if args.docs else OUT_DIR}
+
+
+@cli.main
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
     args = ap.parse_args(argv)
+    out = output_paths(args)["dir"]
     presets = [g for g in args.gravity.split(",") if g]
     bad = sorted(set(presets) - set(GRAVITY_PRESETS))
     if bad:
         ap.error(f"unknown gravity presets {bad}; accepted: {sorted(GRAVITY_PRESETS)}")
     if args.grid < 3:
         ap.error(f"--grid must be >= 3, got {args.grid}")
+    if args.samples < 1:
+        ap.error(f"--samples must be >= 1, got {args.samples}")
     maps = [feasibility_map(g, args.grid, args.samples) for g in presets]
-    args.out.mkdir(parents=True, exist_ok=True)
-    _plot(maps, args.out / "feasibility.png")
+    out.mkdir(parents=True, exist_ok=True)
+    _plot(maps, out / "feasibility.png")
     keys = (
         "gravity",
         "g",
@@ -114,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
         "paper_goal_length",
     )
     summary = [{k: m[k] for k in keys} for m in maps]
-    (args.out / "feasibility.json").write_text(json.dumps(summary, indent=2))
+    (out / "feasibility.json").write_text(json.dumps(summary, indent=2))
     lines = [
         "# Feasibility: goals holdable at rest (and quasi-statically reachable from the retracted start)",
         "",
@@ -135,8 +160,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{s['gravity']:<8} {100 * s['holdable_fraction']:>8.1f}% "
             f"{100 * s['holdable_fraction_torque_only']:>11.1f}% {s['horizontal_reach_min']:>15.2f} {pg}"
         )
-    (args.out / "feasibility.md").write_text("\n".join(lines) + "\n")
-    print(f"wrote {args.out / 'feasibility.png'}, feasibility.json, feasibility.md")
+    (out / "feasibility.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {out / 'feasibility.png'}, feasibility.json, feasibility.md")
     return 0
 
 

@@ -2,8 +2,9 @@
 
 Runs the SCP limit study (strict / moderate / lenient), the PD comparison and, when the hardware stack is
 installed, the rock-grasp replay on the emulated motors; checks every claim of the paper and writes
-``DIR/results.json``, ``DIR/paper_claims.md`` and ``DIR/paper_fig*.png``. With ``--docs`` the table and
-figures also go to ``docs/results/paper_claims.md`` and ``docs/figures/`` (spliced into README.md by
+``DIR/results.json``, ``DIR/paper_claims.md`` and ``DIR/paper_fig*.png`` (``--out DIR``, default
+``out/paper/``, git-ignored). With ``--docs`` the table and figures also go to the tracked
+``docs/results/paper_claims.md`` and ``docs/figures/`` (spliced into the docs by
 ``scripts/update_readme.py``, block ``<!-- results:paper_claims -->``).
 
 Usage: ``python scripts/reproduce_paper.py [--out out/paper] [--docs] [--no-hardware]
@@ -17,12 +18,18 @@ import sys
 from pathlib import Path
 
 from policies.reproduction import PaperSettings, reproduce
+from reachboom_gym import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (see the module docstring)."""
+    ap = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0],
+        epilog=__doc__.split("\n\n", 1)[1].strip(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("--out", type=Path, default=Path("out/paper"), help="output folder (default out/paper)")
     ap.add_argument(
         "--docs", action="store_true", help="also write docs/results/paper_claims.md and docs/figures"
@@ -45,6 +52,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    return ap
+
+
+def output_paths(args: argparse.Namespace) -> dict[str, Path]:
+    """Where this run writes: ``{"dir": ...}``, plus ``docs_results`` and ``docs_figures`` with --docs."""
+    paths = {"dir": args.out}
+    if args.docs:
+        paths["docs_results"] = args.docs_root / "docs" / "results" / "paper_claims.md"
+        paths["docs_figures"] = args.docs_root / "docs" / "figures"
+    return paths
+
+
+@cli.main
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
     args = ap.parse_args(argv)
     try:
         settings = PaperSettings(timing_solvers=tuple(s for s in args.timing_solvers if s != "none"))

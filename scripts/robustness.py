@@ -13,7 +13,10 @@ arrive; running the same command again resumes (``--fresh`` starts over). Learne
 ``learned:distilled_mpc`` and ``learned:ppo``).
 
 It writes ``robustness.json``, ``robustness.md`` (every metric) and ``robustness_summary.md`` (the
-compact tables spliced into README.md by ``scripts/update_readme.py``) to ``--out-dir``. Besides the
+compact tables spliced into the docs by ``scripts/update_readme.py``) to ``--out-dir`` and the PNGs to
+``--fig-dir``: by default ``out/robustness/`` and ``out/robustness/figures/`` (git-ignored); ``--docs``
+writes the tracked ``docs/results/`` and ``docs/figures/`` instead (cells in the git-ignored
+``docs/results/robustness_cells.jsonl``). The default grid takes about an hour on 2 cores. Besides the
 default grid (the envelope) the study runs the breaking-point *stress grid* for
 ``--stress-policies`` (default: the SCP-MPC variants among ``--policies``); ``--no-stress`` skips it,
 and so does ``--levels`` (one set of levels for every chosen perturbation).
@@ -35,6 +38,12 @@ from policies.robustness import (
     run_study,
     stress_grid,
 )
+from reachboom_gym import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT_DIR = Path("out/robustness")
+DOCS_DIR = ROOT / "docs" / "results"
+DOCS_FIG_DIR = ROOT / "docs" / "figures"
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -73,8 +82,13 @@ def build_config(args: argparse.Namespace) -> StudyConfig:
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (see the module docstring)."""
+    ap = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0],
+        epilog=__doc__.split("\n\n", 1)[1].strip(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("--policies", default=",".join(DEFAULT_POLICIES), help="comma-separated registered names")
     ap.add_argument(
         "--learned", action="append", default=[], help="a learned model (path or shipped name), repeatable"
@@ -91,11 +105,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gravity", default=None, help="env gravity preset (default: mars)")
     ap.add_argument("--workers", type=int, default=None, help="processes / Ray CPUs (default: CPU count)")
     ap.add_argument("--ray-address", default=None, help="local | auto | HOST:PORT (default: local processes)")
-    ap.add_argument("--out-dir", type=Path, default=Path("docs/results"), help="robustness.json and .md")
+    ap.add_argument(
+        "--docs", action="store_true", help="write docs/results/robustness*.{json,md} and docs/figures/*.png"
+    )
+    ap.add_argument(
+        "--out-dir", type=Path, default=None, help=f"robustness.json and .md (default {OUT_DIR})"
+    )
     ap.add_argument(
         "--cells", type=Path, default=None, help="JSONL of cells (default <out-dir>/robustness_cells.jsonl)"
     )
-    ap.add_argument("--fig-dir", type=Path, default=Path("docs/figures"))
+    ap.add_argument("--fig-dir", type=Path, default=None, help="PNGs (default <out-dir>/figures)")
     ap.add_argument(
         "--summary-root",
         type=Path,
@@ -104,12 +123,27 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--fresh", action="store_true", help="discard finished cells and start over")
     ap.add_argument("--no-progress", action="store_true")
+    return ap
+
+
+def output_paths(args: argparse.Namespace) -> dict[str, Path]:
+    """Where this run writes: ``{"dir": ..., "figures": ..., "cells": ...}``."""
+    out = args.out_dir if args.out_dir is not None else DOCS_DIR if args.docs else OUT_DIR
+    figs = args.fig_dir if args.fig_dir is not None else DOCS_FIG_DIR if args.docs else out / "figures"
+    cells = args.cells if args.cells is not None else out / "robustness_cells.jsonl"
+    return {"dir": out, "figures": figs, "cells": cells}
+
+
+@cli.main
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
     args = ap.parse_args(argv)
     try:
         cfg = build_config(args)
     except ValueError as e:
         ap.error(str(e))
-    cells_path = args.cells if args.cells is not None else args.out_dir / "robustness_cells.jsonl"
+    paths = output_paths(args)
+    cells_path = paths["cells"]
     if args.fresh and cells_path.exists():
         cells_path.unlink()
     t0 = time.perf_counter()
@@ -117,13 +151,14 @@ def main(argv: list[str] | None = None) -> int:
         cfg, cells_path, workers=args.workers, ray_address=args.ray_address, progress=not args.no_progress
     )
     wall = time.perf_counter() - t0
-    paths = study.write(
-        args.out_dir / "robustness.json",
-        args.out_dir / "robustness.md",
-        args.fig_dir,
+    out_dir = paths["dir"]
+    written = study.write(
+        out_dir / "robustness.json",
+        out_dir / "robustness.md",
+        paths["figures"],
         wall,
-        summary_path=args.out_dir / "robustness_summary.md",
-        summary_root=args.summary_root,
+        summary_path=out_dir / "robustness_summary.md",
+        summary_root=ROOT if args.docs and args.summary_root == Path(".") else args.summary_root,
     )
     print(f"{'perturbation':<18}{'level':>8}  " + "  ".join(f"{p[:16]:>16}" for p in cfg.policies))
     keys = sorted({(r["perturbation"], r["level"]) for r in study.rows}, key=lambda k: (k[0] != "nominal", k))
@@ -137,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             vals.append(f"{r['success_rate']:>6.0%} lim{r['limit_violation_episodes']:>3d}")
         print(f"{name:<18}{lv:>8g}  " + "  ".join(f"{v:>16}" for v in vals))
-    print(f"{len(study.rows)} cells in {wall:.1f} s; wrote " + ", ".join(str(p) for p in paths))
+    print(f"{len(study.rows)} cells in {wall:.1f} s; wrote " + ", ".join(str(p) for p in written))
     return 0
 
 

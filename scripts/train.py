@@ -3,13 +3,17 @@
 A thin front over :func:`policies.training.train` (which drives ``rl_zoo3``'s ExperimentManager):
 hyperparameters come from ``policies/hyperparams/<algo>.yml``; the run folder gets the model, checkpoints,
 TensorBoard logs, ``curve.csv`` (success on a fixed seeded goal suite vs env steps) and
-``train_summary.json`` (wall time, env steps).
+``train_summary.json`` (wall time, env steps). Needs the ``rl`` extra: ``pip install -e ".[rl]"``.
+
+Writes the run to ``out/runs/<algo>/<env>_<n>/`` and TensorBoard logs to ``out/runs/tb`` (git-ignored)
+by default (``--log-folder``, ``--tensorboard``). Nothing tracked is written unless asked: ``--ship DIR``
+exports the trained model to DIR (``policies/models/<name>`` is where the shipped models live).
 
 Examples:
     python scripts/train.py --algo sac --seed 0 --max-minutes 30
     python scripts/train.py --algo sac_her --timesteps 200000
     python scripts/train.py --algo ppo --timesteps 500 --eval-freq 250 --eval-episodes 2  # smoke
-    python scripts/train.py --algo sac --export-from runs/sac/ReachBoom-v0_1 --ship policies/models/sac
+    python scripts/train.py --algo sac --export-from out/runs/sac/ReachBoom-v0_1 --ship policies/models/sac
 """
 
 from __future__ import annotations
@@ -23,7 +27,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from policies.training import ALGORITHMS, EVAL_SUITE_SEED, TrainConfig, export_model, train  # noqa: E402
+from reachboom_gym import cli  # noqa: E402
+
+OUT_DIR = Path("out/runs")
 
 
 def _kv(items: list[str] | None) -> dict[str, object]:
@@ -31,7 +37,7 @@ def _kv(items: list[str] | None) -> dict[str, object]:
     out: dict[str, object] = {}
     for item in items or []:
         if "=" not in item:
-            raise SystemExit(f"expected key=value, got {item!r}")
+            raise ValueError(f"expected key=value, got {item!r}")
         key, raw = item.split("=", 1)
         try:
             out[key] = ast.literal_eval(raw)
@@ -40,14 +46,26 @@ def _kv(items: list[str] | None) -> dict[str, object]:
     return out
 
 
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (see the module docstring); imports RL Zoo (the ``rl`` extra)."""
+    cli.require("rl_zoo3", "training")
+    from policies.training import ALGORITHMS, EVAL_SUITE_SEED
+
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n")[0],
+        epilog=__doc__.split("\n\n", 2)[2].strip(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--algo", choices=sorted(ALGORITHMS), default="sac")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--timesteps", type=int, default=None, help="env-step budget (default: the YAML's)")
     p.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget, minutes")
-    p.add_argument("--log-folder", default="runs")
-    p.add_argument("--tensorboard", default="runs/tb", help='TensorBoard folder ("" disables it)')
+    p.add_argument("--log-folder", default=str(OUT_DIR), help=f"RL Zoo log folder (default {OUT_DIR})")
+    p.add_argument(
+        "--tensorboard",
+        default=str(OUT_DIR / "tb"),
+        help=f'TensorBoard folder (default {OUT_DIR}/tb; "" disables it)',
+    )
     p.add_argument("--eval-freq", type=int, default=10_000, help="env steps between evaluations")
     p.add_argument("--eval-episodes", type=int, default=50, help="goals in the validation suite")
     p.add_argument("--eval-seed", type=int, default=EVAL_SUITE_SEED)
@@ -66,14 +84,30 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--export-from", metavar="RUN_DIR", help="no training: export RUN_DIR's model to --ship")
     p.add_argument("--name", help="model name in tables (default: --algo)")
     p.add_argument("--which", default="best", help="checkpoint to ship: best, final, wallclock_<m>min")
-    return p.parse_args(argv)
+    return p
 
 
+def output_paths(args: argparse.Namespace) -> dict[str, Path]:
+    """Where this run writes: the run's log folder, TensorBoard's (if any) and the --ship folder (if any)."""
+    out = {"log_folder": Path(args.log_folder)}
+    if args.tensorboard:
+        out["tensorboard"] = Path(args.tensorboard)
+    if args.ship:
+        out["ship"] = Path(args.ship)
+    return out
+
+
+@cli.main
 def main(argv: list[str] | None = None) -> int:
-    a = parse_args(argv)
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    from policies.training import TrainConfig, export_model, train
+
     if a.export_from:
         if not a.ship:
-            raise SystemExit("--export-from needs --ship DIR")
+            ap.error("--export-from needs --ship DIR")
+        if not (Path(a.export_from) / "train_summary.json").is_file():
+            ap.error(f"--export-from {a.export_from!r} is no training run (it has no train_summary.json)")
         print(f"exported {export_model(a.export_from, a.ship, a.name or a.algo, a.which)}")
         return 0
     cfg = TrainConfig(
