@@ -2,7 +2,9 @@
 
 ``docs/results/learned.json`` (written by ``scripts/learned_report.py``) holds one record per policy and
 held-out episode. Re-running the first few episodes of each shipped model must give the same success
-flags and final errors: the policies, the env and the goals are deterministic and seeded.
+flags and the same final errors up to what float32 arithmetic earns: the policies, the env and the goals
+are deterministic and seeded, but the networks run in float32 through whatever kernels the machine's
+torch / BLAS picks (see :data:`FINAL_ERROR_ATOL`).
 """
 
 from __future__ import annotations
@@ -23,6 +25,12 @@ ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "docs" / "results" / "learned.json"
 N_EPISODES = 4 if os.environ.get("REACHBOOM_BUDGET", "full") == "small" else 20
 MAX_BYTES = 5 * 1024 * 1024
+#: Final end-effector errors (m) must agree to 1 um. The networks compute in float32 (a relative rounding
+#: step of 6e-8) and another machine's kernels sum in another order, so actions differ in their last
+#: bits; closed-loop feedback keeps that small (a fresh install measured 1.5e-8 m against the recorded
+#: errors). 1e-6 m leaves 60x that margin yet stays 4 orders of magnitude below the cm-scale errors and
+#: the 3 cm goal tolerance, so a changed model, env or goal suite (errors move by mm) still fails.
+FINAL_ERROR_ATOL = 1e-6
 
 
 def _records() -> dict[str, list[dict]]:
@@ -54,10 +62,10 @@ def test_shipped_model_reproduces_reported_episodes(name: str) -> None:
     policy = LearnedPolicy.from_env(env, MODELS_DIR / name)
     reported = _records()[name][:N_EPISODES]
     got = [run_episode(env, policy, Episode(r["seed"]), name) for r in reported]
-    assert [g.success for g in got] == [r["success"] for r in reported]
-    np.testing.assert_allclose([g.final_error for g in got], [r["final_error"] for r in reported], atol=1e-9)
-    # Reported success over these episodes, reproduced (exactly: there is no noise to allow for).
-    assert np.mean([g.success for g in got]) == np.mean([r["success"] for r in reported])
+    assert [g.success for g in got] == [r["success"] for r in reported]  # flags: exactly
+    np.testing.assert_allclose(
+        [g.final_error for g in got], [r["final_error"] for r in reported], rtol=0, atol=FINAL_ERROR_ATOL
+    )
     for g in got:
         assert g.limit_violations == 0
         assert np.all(np.asarray(g.peak_u) <= env.unwrapped.config.u_max_array)
