@@ -73,17 +73,19 @@ def install_hint(module: str | None) -> str | None:
 def require(module: str, purpose: str) -> ModuleType:
     """``importlib.import_module(module)``, or :class:`MissingDependency` saying ``<purpose> needs ...``.
 
-    ``purpose``: what needs it, e.g. ``"loading an SB3 model"``. A missing module that is none of
-    :data:`OPTIONAL_DEPENDENCIES` (a transitive import, say) is named in the message as well.
+    ``purpose``: what needs it, e.g. ``"loading an SB3 model"``. If ``module`` imports but one of its
+    own imports fails, the hint is ``module``'s and the missing import is named too.
     """
     try:
         return importlib.import_module(module)
     except ModuleNotFoundError as exc:
         missing = exc.name or module
-        hint = install_hint(missing) or install_hint(module)
+        hint = install_hint(missing)
+        detail = ""
+        if hint is None:  # the optional module is there, one of its own imports is not
+            hint, detail = install_hint(module), f" (its import of {missing!r} failed)"
         if hint is None:
             raise
-        detail = "" if missing.split(".")[0] == module.split(".")[0] else f" (module {missing!r} is missing)"
         raise MissingDependency(f"{purpose} {hint}{detail}", name=missing) from exc
 
 
@@ -115,9 +117,10 @@ def user_errors(prog: str | None = None, errors: tuple[type[BaseException], ...]
 
     ``prog``: the name in the message (default: the running script's file name).
     """
+    caught: tuple[type[BaseException], ...] = (ValueError, ModuleNotFoundError, *errors)
     try:
         yield
-    except (ValueError, ModuleNotFoundError, *errors) as exc:
+    except caught as exc:
         message = _message(exc)
         if message is None or os.environ.get("REACHBOOM_TRACEBACK"):
             raise
@@ -128,9 +131,7 @@ def user_errors(prog: str | None = None, errors: tuple[type[BaseException], ...]
 def main(fn: F) -> F: ...
 @overload
 def main(fn: None = None, *, errors: tuple[type[BaseException], ...] = ()) -> Callable[[F], F]: ...
-def main(
-    fn: F | None = None, *, errors: tuple[type[BaseException], ...] = ()
-) -> F | Callable[[F], F]:
+def main(fn: F | None = None, *, errors: tuple[type[BaseException], ...] = ()) -> F | Callable[[F], F]:
     """Decorate a script's ``main(argv) -> int`` so it runs inside :func:`user_errors`.
 
     The message is prefixed with the script's file name (the module defining ``fn``).

@@ -74,6 +74,9 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
     if args.episodes < 1:
         ap.error(f"--episodes must be >= 1, got {args.episodes}")
+    learned = [n for n in names if n.startswith("learned:")]
+    if learned:  # fail before the other policies run, not when the first learned one loads
+        cli.require("stable_baselines3", f"running {', '.join(learned)}")
     with cli.user_errors(errors=(TypeError, gym.error.Error)):  # unknown env id or keyword: one line
         gym.make(args.env, **env_kwargs).close()
     suite = paper_reach_suite() if args.paper_task else random_suite(args.episodes, args.seed)

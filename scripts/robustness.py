@@ -142,6 +142,9 @@ def main(argv: list[str] | None = None) -> int:
         cfg = build_config(args)
     except ValueError as e:
         ap.error(str(e))
+    learned = [p for p in cfg.policies if p.startswith("learned:")]
+    if learned:  # fail before the study starts, not at its first learned cell
+        cli.require("stable_baselines3", f"running {', '.join(learned)}")
     paths = output_paths(args)
     cells_path = paths["cells"]
     if args.fresh and cells_path.exists():

@@ -80,3 +80,37 @@ def test_bad_inputs_raise() -> None:
         run_episode(gym.make("ReachBoom-v0"), PDPolicy(u_max=(1, 1, 1)), Episode(0), max_steps=0)
     with pytest.raises(ValueError, match="no episodes"):
         summarize([])
+
+
+def test_goal_env_dict_observations_run_like_the_flat_env() -> None:
+    """ReachBoomGoal-v0 (Dict observations) evaluates every policy kind; same episodes as ReachBoom-v0.
+
+    The goal env has the base env's dynamics, goals and ``info``; only the observation is split into a
+    Dict, whose ``observation`` entry is the whole 15-float vector. So the records must agree.
+    """
+    suite = random_suite(2, seed=3)
+    policies = {"pd": "pd", "mpc": "mpc"}
+    flat = evaluate(policies, "ReachBoom-v0", suite=suite, progress=False, keep_trajectories=True)
+    goal = evaluate(policies, "ReachBoomGoal-v0", suite=suite, progress=False, keep_trajectories=True)
+    assert goal.env == "ReachBoomGoal-v0"
+    for a, b in zip(flat.episodes, goal.episodes, strict=True):
+        assert (a.policy, a.seed, a.success, a.steps) == (b.policy, b.seed, b.success, b.steps)
+        assert b.final_error == pytest.approx(a.final_error, rel=1e-9, abs=1e-12)
+        assert a.states is not None and b.states is not None
+        np.testing.assert_allclose(b.states, a.states, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(b.goal), np.asarray(a.goal))
+
+
+def test_policies_take_the_goal_env_dict_observation() -> None:
+    env = gym.make("ReachBoomGoal-v0")
+    obs, _ = env.reset(seed=0)
+    pol = PDPolicy.from_env(env)
+    a_dict, _ = pol.predict(obs)
+    a_flat, _ = pol.predict(obs["observation"])
+    np.testing.assert_array_equal(a_dict, a_flat)
+    batch = {k: np.stack([v, v]) for k, v in obs.items()}  # a VecEnv's batched Dict observation
+    a_batch, _ = pol.predict(batch)
+    assert a_batch.shape == (2, 3)
+    np.testing.assert_allclose(a_batch[1], a_flat)
+    with pytest.raises(ValueError, match="'observation' entry"):
+        pol.predict({"achieved_goal": obs["achieved_goal"], "desired_goal": obs["desired_goal"]})

@@ -18,18 +18,20 @@ def test_learned_report_smoke(tmp_path: Path) -> None:
 
     argv = ["--goals", "2", "--models", "distilled_mpc", "sac", "--baselines", "pd_saturated"]
     assert learned_report.main([*argv, "--out-dir", str(tmp_path), "--no-progress"]) == 0
-    md = (tmp_path / "docs/results/learned.md").read_text()
+    md = (tmp_path / "learned.md").read_text()
     assert "| distilled_mpc |" in md and "| pd_saturated |" in md and "## Training" in md
-    data = json.loads((tmp_path / "docs/results/learned.json").read_text())
+    data = json.loads((tmp_path / "learned.json").read_text())
     assert set(data["metrics"]) == {"pd_saturated", "distilled_mpc", "sac"}
     assert len(data["episodes"]) == 6 and data["suite"]["goals"] == 2
     for png in ("learned_curves.png", "learned_paper_task.png"):
-        assert (tmp_path / "docs/figures" / png).read_bytes()[:4] == b"\x89PNG"
+        assert (tmp_path / "figures" / png).read_bytes()[:4] == b"\x89PNG"
+    assert "](figures/learned_curves.png)" in md  # linked from the markdown's own folder
 
 
 def test_unknown_model_is_refused(tmp_path: Path) -> None:
     sys.path.insert(0, str(ROOT / "scripts"))
     import learned_report
 
-    with pytest.raises(SystemExit, match="no shipped model"):
+    with pytest.raises(SystemExit):
         learned_report.main(["--models", "nope", "--out-dir", str(tmp_path)])
+    assert not list(tmp_path.iterdir())
