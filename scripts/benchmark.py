@@ -8,8 +8,8 @@ the suites run also replace their rows in the results folder's ``benchmark.json`
 ``benchmark.md`` is written from all stored suites, each with its run time and load average, so one
 suite can be re-measured without re-running the others; the torque suites write their own tables there
 too (``torque.*``, ``torque_mpc.*``). The results folder is ``out/benchmark/`` (git-ignored) by default
-and the tracked ``docs/results/`` with ``--docs`` (full budget only). All suites at the full budget:
-about an hour on 2 cores; ``--budget small`` (CI) a few minutes.
+and the tracked ``docs/results/`` with ``--docs`` (full budget only). ``--budget small`` is the CI
+smoke run (tiny sample sizes; no tables).
 """
 
 from __future__ import annotations

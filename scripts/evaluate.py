@@ -7,7 +7,7 @@ and need ``pip install -e ".[rl]"``). Any ReachBoom env id works, ``ReachBoomGoa
 
 Writes ``out/evaluation/evaluation.json`` and ``evaluation.md`` (git-ignored) by default; ``--docs``
 writes the tracked ``docs/results/evaluation.json`` and ``.md`` instead (the documented run: the
-defaults, 20 episodes, ~2 min). ``--out`` / ``--md`` name the files explicitly.
+defaults, 20 episodes, ~10 s). ``--out`` / ``--md`` name the files explicitly.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ extend: every point of that path is holdable). Writes ``feasibility.png`` (one m
 ``feasibility.{json,md}`` and prints a table.
 
 Writes to ``out/feasibility/`` (git-ignored) by default; ``--docs`` writes the tracked
-``docs/results/feasibility.{png,json,md}`` instead; ``--out DIR`` any folder. About 10 s.
+``docs/results/feasibility.{png,json,md}`` instead; ``--out DIR`` any folder. A few seconds.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ table. Needs the ``rl`` extra: ``pip install -e ".[rl]"``.
 
 Writes ``out/learned/learned.{md,json}`` and ``out/learned/figures/*.png`` (git-ignored) by default;
 ``--docs`` writes the tracked ``docs/results/learned.{md,json}`` and ``docs/figures/*.png`` instead;
-``--out-dir DIR`` writes ``DIR/learned.*`` and ``DIR/figures/``. All models on 100 goals: ~10 min.
+``--out-dir DIR`` writes ``DIR/learned.*`` and ``DIR/figures/``. All models on 100 goals: ~2 min.
 
 Examples:
     python scripts/learned_report.py                       # all shipped models, 100 goals

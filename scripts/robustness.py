@@ -16,10 +16,11 @@ It writes ``robustness.json``, ``robustness.md`` (every metric) and ``robustness
 compact tables spliced into the docs by ``scripts/update_readme.py``) to ``--out-dir`` and the PNGs to
 ``--fig-dir``: by default ``out/robustness/`` and ``out/robustness/figures/`` (git-ignored); ``--docs``
 writes the tracked ``docs/results/`` and ``docs/figures/`` instead (cells in the git-ignored
-``docs/results/robustness_cells.jsonl``). The default grid takes about an hour on 2 cores. Besides the
-default grid (the envelope) the study runs the breaking-point *stress grid* for
-``--stress-policies`` (default: the SCP-MPC variants among ``--policies``); ``--no-stress`` skips it,
-and so does ``--levels`` (one set of levels for every chosen perturbation).
+``docs/results/robustness_cells.jsonl``). Besides the default grid (the envelope) the study runs the
+breaking-point *stress grid* for ``--stress-policies`` (default: the SCP-MPC variants among
+``--policies``); ``--no-stress`` skips it, and so does ``--levels`` (one set of levels for every chosen
+perturbation). Both default grids: 489 cells, ~13 min of wall time in the run that
+``docs/results/robustness.md`` records.
 """
 
 from __future__ import annotations
