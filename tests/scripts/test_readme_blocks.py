@@ -38,7 +38,6 @@ FENCE = re.compile(r"^```(?P<lang>\w*)\s*$")
 #: Blocks whose commands need another branch's change (merged by the coordinator): block id -> reason.
 #: The mark is strict, so a block that starts passing fails until its entry is removed.
 PENDING = {
-    "2-train-an-rl-baseline": "evaluate.py writes docs/results/ by default until the scripts branch lands",
     "3-closed-loop-mpc-on-the-emulator-then-on-the-real-boom": (
         "run_hardware.py has no --episodes until the hardware branch lands"
     ),
