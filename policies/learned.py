@@ -11,7 +11,7 @@ Sources it loads (:meth:`LearnedPolicy.load`):
   SB3's own ``VecNormalize.normalize_obs``, and the agent's [-1, 1] actions mapped back onto the limits
   by the inverse of Gymnasium's ``RescaleAction`` map. Models trained on ``ReachBoomGoal-v0`` (Dict
   observations, HER) get the Dict built from the 15 floats (:func:`goal_observation`);
-- a distilled student checkpoint ``.pt`` (:mod:`policies.distill`), evaluated in numpy;
+- a distilled student checkpoint ``.pt`` (:mod:`policies.student`), evaluated in numpy;
 - any ``torch.nn.Module`` (passed in, or a whole-module ``.pt``) mapping float observations (B, 15) to
   physical actions (B, 3);
 - a shipped-model folder (``policies/models/<name>/``) with a ``config.json`` naming its files.
@@ -46,7 +46,7 @@ def goal_observation(obs: FloatArray, joint_state_only: bool = True) -> dict[str
 
     ``achieved_goal`` is the end-effector position p_ee (B, 3) and ``desired_goal`` the goal position
     p_goal (B, 3), in m. ``observation`` is the joint state [q, qd] (B, 6) when ``joint_state_only``
-    (what :class:`policies.training.JointStateGoalObservation` gives HER agents), else the whole
+    (what :class:`studies.training.JointStateGoalObservation` gives HER agents), else the whole
     observation (B, 15) (``ReachBoomGoal-v0`` itself).
     """
     o = np.asarray(obs, dtype=np.float32)
@@ -57,7 +57,7 @@ def goal_observation(obs: FloatArray, joint_state_only: bool = True) -> dict[str
     }
 
 
-#: Algorithm names (as in ``policies.training.ALGORITHMS``) -> SB3 class names.
+#: Algorithm names (as in ``studies.training.ALGORITHMS``) -> SB3 class names.
 _SB3_CLASSES = {"ppo": "PPO", "sac": "SAC", "sac_her": "SAC", "td3": "TD3", "a2c": "A2C", "ddpg": "DDPG"}
 #: A saved attribute only each algorithm has, to recognize a bare .zip (checked in this order).
 _SB3_MARKERS = (
@@ -144,7 +144,7 @@ def sb3_actor(model: Any, u_max: ArrayLike, vec_normalize: Any = None) -> Actor:
 
 def torch_actor(module: Any) -> Actor:
     """obs (B, 15) -> actions (B, 3) of a torch module (numpy fast path for distilled students)."""
-    from policies.distill import DistilledMLP
+    from policies.student import DistilledMLP
 
     if isinstance(module, DistilledMLP):
         module.eval()
@@ -275,7 +275,7 @@ class LearnedPolicy(BasePolicy):
 
 def _bounded(module: Any, u_max: ArrayLike) -> bool:
     """True for a distilled student whose limits (u_max * tanh output) are within ``u_max``."""
-    from policies.distill import DistilledMLP
+    from policies.student import DistilledMLP
 
     return isinstance(module, DistilledMLP) and bool(
         np.all(module.u_max.numpy() <= np.asarray(u_max, dtype=float))
@@ -286,7 +286,7 @@ def _load_torch(path: Path) -> Any:
     """A torch module from ``path``: a distilled-student checkpoint, else a whole pickled module."""
     import torch
 
-    from policies.distill import CHECKPOINT_KIND, load_student
+    from policies.student import CHECKPOINT_KIND, load_student
 
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     if isinstance(ckpt, dict) and ckpt.get("kind") == CHECKPOINT_KIND:

@@ -56,7 +56,7 @@ _REGISTRY: dict[str, PolicyFactory] = {
 
 
 #: Revision of a registered policy whose behaviour changed under the same name: the robustness study
-#: puts it in its cells' keys (``policies.robustness.StudyConfig.cells``), so a resumed study recomputes
+#: puts it in its cells' keys (``studies.robustness.StudyConfig.cells``), so a resumed study recomputes
 #: the changed policy's cells instead of reusing results of the old one. Bump it with every change
 #: of a policy's behaviour. mpc_robust 2: the delay bank and the speed-cap identification.
 POLICY_VERSIONS: dict[str, int] = {"mpc_robust": 2}

@@ -25,7 +25,7 @@ feasible; it is on by default for torque models. A plan only counts as ``converg
 control is below ``virtual_control_tol`` and its linearized constraints hold; otherwise the status
 says what happened (``max_iterations``, ``infeasible``, ``failed``).
 
-Torque models (defaults, each measured on the seeded suite of ``reachboom_gym.benchmarks.torque``):
+Torque models (defaults, each measured on the seeded suite of ``studies.benchmarks.torque``):
 every iterate is a TV-LQR closed-loop rollout of the subproblem's solution (``feedback_rollout``), so
 the SCvx merit is the true cost plus the violations of the true limits, and the convex model is made
 to agree with it at the iterate: the state limits are soft rows with the merit's own weights
@@ -201,7 +201,7 @@ class ScpConfig:
         tail_aids: the default of the six SCvx tail aids below (each ``None`` field takes it; they only
             act in ``adaptive`` mode with ``feedback_rollout`` and a fast-path solver). None: on for
             the torque models. Measured on the seeded 100-pair suite of
-            :mod:`reachboom_gym.benchmarks.torque` (<= 30 iterations, docs/results/torque.md has the
+            :mod:`studies.benchmarks.torque` (<= 30 iterations, docs/results/torque.md has the
             current run): earth 86 % converged without them, 99 % with them (mars 99 -> 100 %, moon and
             zero 100 % either way).
         tail_aids_after: the second-order correction and the tube back-off (the two aids that cost an

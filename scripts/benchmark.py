@@ -1,7 +1,7 @@
 """Speed and memory targets of the project: prints a table and writes JSON.
 
 Usage: ``python scripts/benchmark.py [--budget small|full] [--suites model,env,...] [--docs] [--out FILE]``.
-Each suite is a module in ``reachboom_gym.benchmarks``; ratios are measured side by side in one run.
+Each suite is a module in ``studies.benchmarks``; ratios are measured side by side in one run.
 
 Writes this run's rows to ``out/benchmark/rows.json`` (``--out``). At the full budget (without ``--md``)
 the suites run also replace their rows in the results folder's ``benchmark.json`` and its table
@@ -24,7 +24,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from reachboom_gym import cli
-from reachboom_gym.benchmarks import load_suite, suite_names
+from studies.benchmarks import load_suite, suite_names
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT_DIR = Path("out/benchmark")

@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from policies.demo import DemoConfig, run_demo
 from reachboom_gym import cli
+from studies.demo import DemoConfig, run_demo
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT_DIR = Path("out/demo")

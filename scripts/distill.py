@@ -1,6 +1,6 @@
 """Distil SCP-MPC into a small MLP (behaviour cloning on MPC rollouts, then DAgger).
 
-A thin front over :func:`policies.distill.distill`: writes ``<out>/model.pt`` (weights), ``config.json``
+A thin front over :func:`studies.distill.distill`: writes ``<out>/model.pt`` (weights), ``config.json``
 (settings, history, wall time) and ``history.csv`` (validation success and effort after BC and after
 every DAgger round, written as the run goes), and prints the history table. Needs the ``rl`` extra
 (torch): ``pip install -e ".[rl]"``.
@@ -35,7 +35,7 @@ SHIP_DIR = ROOT / "policies" / "models" / "distilled_mpc"
 def build_parser() -> argparse.ArgumentParser:
     """The command line (see the module docstring); imports torch (the ``rl`` extra)."""
     cli.require("torch", "distilling")
-    from policies.distill import DistillConfig
+    from studies.distill import DistillConfig
 
     d = DistillConfig()
     p = argparse.ArgumentParser(
@@ -75,7 +75,8 @@ def output_paths(args: argparse.Namespace) -> dict[str, Path]:
 @cli.main
 def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
-    from policies.distill import DistillConfig, config_dict, distill, save_student
+    from policies.student import save_student
+    from studies.distill import DistillConfig, config_dict, distill
 
     cfg = DistillConfig(
         env_id=a.env_id,

@@ -1,6 +1,6 @@
 """Evaluate the shipped learned policies against SCP-MPC and PD on a held-out goal suite.
 
-A thin front over :mod:`policies.learned_report`: runs the evaluation harness, writes ``learned.md``
+A thin front over :mod:`studies.learned_report`: runs the evaluation harness, writes ``learned.md``
 and ``learned.json`` and the figures ``learned_curves.png`` and ``learned_paper_task.png``, prints the
 table. Needs the ``rl`` extra: ``pip install -e ".[rl]"``.
 
@@ -22,8 +22,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from policies.learned_report import BASELINES, SHIPPED, available_models, evaluate_learned, write_report  # noqa: E402
 from reachboom_gym import cli  # noqa: E402
+from studies.learned_report import BASELINES, SHIPPED, available_models, evaluate_learned, write_report  # noqa: E402
 
 OUT_DIR = Path("out/learned")
 DOCS_DIR = ROOT / "docs" / "results"

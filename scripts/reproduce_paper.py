@@ -17,8 +17,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from policies.reproduction import PaperSettings, reproduce
 from reachboom_gym import cli
+from studies.reproduction import PaperSettings, reproduce
 
 ROOT = Path(__file__).resolve().parents[1]
 

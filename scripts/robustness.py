@@ -30,7 +30,8 @@ import sys
 import time
 from pathlib import Path
 
-from policies.robustness import (
+from reachboom_gym import cli
+from studies.robustness import (
     DEFAULT_ENV_KWARGS,
     DEFAULT_POLICIES,
     StudyConfig,
@@ -39,7 +40,6 @@ from policies.robustness import (
     run_study,
     stress_grid,
 )
-from reachboom_gym import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT_DIR = Path("out/robustness")

@@ -1,7 +1,7 @@
 """Train an RL baseline (PPO, SAC, or SAC + HER) on ReachBoom through RL Zoo.
 
-A thin front over :func:`policies.training.train` (which drives ``rl_zoo3``'s ExperimentManager):
-hyperparameters come from ``policies/hyperparams/<algo>.yml``; the run folder gets the model, checkpoints,
+A thin front over :func:`studies.training.train` (which drives ``rl_zoo3``'s ExperimentManager):
+hyperparameters come from ``studies/hyperparams/<algo>.yml``; the run folder gets the model, checkpoints,
 TensorBoard logs, ``curve.csv`` (success on a fixed seeded goal suite vs env steps) and
 ``train_summary.json`` (wall time, env steps). Needs the ``rl`` extra: ``pip install -e ".[rl]"``.
 
@@ -49,7 +49,7 @@ def _kv(items: list[str] | None) -> dict[str, object]:
 def build_parser() -> argparse.ArgumentParser:
     """The command line (see the module docstring); imports RL Zoo (the ``rl`` extra)."""
     cli.require("rl_zoo3", "training")
-    from policies.training import ALGORITHMS, EVAL_SUITE_SEED
+    from studies.training import ALGORITHMS, EVAL_SUITE_SEED
 
     p = argparse.ArgumentParser(
         description=__doc__.split("\n")[0],
@@ -73,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--conf-file",
         default=None,
-        help="hyperparameter YAML (default: the shipped policies/hyperparams/<algo>.yml)",
+        help="hyperparameter YAML (default: the shipped studies/hyperparams/<algo>.yml)",
     )
     p.add_argument("--hyperparams", nargs="*", help="overrides, key=value (Python literals)")
     p.add_argument("--env-kwargs", nargs="*", help="env keyword arguments, key=value")
@@ -101,7 +101,7 @@ def output_paths(args: argparse.Namespace) -> dict[str, Path]:
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     a = ap.parse_args(argv)
-    from policies.training import TrainConfig, export_model, train
+    from studies.training import TrainConfig, export_model, train
 
     if a.export_from:
         if not a.ship:

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))  # this checkout's packages (the headline reads policies.robustness)
+sys.path.insert(0, str(ROOT))  # this checkout's packages (the headline reads studies.robustness)
 
 BLOCK = re.compile(r"(<!-- results:(?P<name>[\w./-]+) -->\n)(?P<body>.*?)(<!-- /results:(?P=name) -->)", re.S)
 HEADLINE = re.compile(r"(<!-- headline -->\n)(?P<body>.*?)(<!-- /headline -->)", re.S)
@@ -127,7 +127,7 @@ def _torque(results_dir: Path) -> str:
 
 
 def _robustness(results_dir: Path) -> str:
-    from policies.robustness import meets_target
+    from studies.robustness import meets_target
 
     cells = [
         c for c in _load(results_dir, "robustness.json")["cells"] if c.get("grid", "default") == "default"

@@ -416,7 +416,7 @@ def test_realtime_priority_while_open(hw_config: DynamixelConfig, tmp_path: Path
 
 def test_deadline_floor_measures_the_bare_wait() -> None:
     """The benchmark's floor: the backend's own deadline wait with no I/O (keys, units, sanity)."""
-    from reachboom_gym.benchmarks.hardware import deadline_floor
+    from studies.benchmarks.hardware import deadline_floor
 
     t0 = time.perf_counter()
     f = deadline_floor(21, 0.005)

@@ -258,7 +258,7 @@ def test_port_vanishes(bus: MotorBus, emulator: EmulatorProcess) -> None:
 
 def test_bytes_per_cycle_matches_the_wire(bus: MotorBus, emulator: EmulatorProcess) -> None:
     """The benchmark's bus-time arithmetic counts the bytes the emulator really sees per cycle."""
-    from reachboom_gym.benchmarks.hardware import bytes_per_cycle
+    from studies.benchmarks.hardware import bytes_per_cycle
 
     before = emulator.stats()
     for _ in range(10):

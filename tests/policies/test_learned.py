@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import reachboom_gym  # noqa: F401
-from policies.distill import DistilledMLP, load_student, save_student
 from policies.learned import LearnedPolicy, goal_observation, sb3_actor
+from policies.student import DistilledMLP, load_student, save_student
 
 U_MAX = np.array([0.075, 0.075, 0.5])
 

@@ -11,7 +11,7 @@ import pytest
 import reachboom_gym.envs  # noqa: F401  (registers the envs)
 from policies.constraints import BendingMomentConstraint
 from policies.mpc import MPCPolicy
-from reachboom_gym.benchmarks.torque_mpc import episode, run
+from studies.benchmarks.torque_mpc import episode, run
 
 
 @pytest.mark.slow
@@ -68,7 +68,7 @@ def test_suite_rows_report_every_preset() -> None:
 
 
 def test_write_results_makes_table_json_and_figure(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    from reachboom_gym.benchmarks.torque_mpc import write_results
+    from studies.benchmarks.torque_mpc import write_results
 
     eps = {"mars": [episode("mars", 0)]}
     write_results(eps, tmp_path)

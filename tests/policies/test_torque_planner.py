@@ -8,9 +8,9 @@ import pytest
 from policies.constraints import BendingMomentConstraint
 from policies.reference_nlp import casadi_bending_moment, casadi_dynamics, solve_reference
 from policies.scp import ScpConfig, SCPPlanner
-from reachboom_gym.benchmarks.torque import RESIM_TOL, make_planner, paper_task, plan_case, sample_pairs
 from reachboom_gym.model import BoomParams, dynamics, rollout
 from reachboom_gym.model.safety import bending_moment
+from studies.benchmarks.torque import RESIM_TOL, make_planner, paper_task, plan_case, sample_pairs
 
 MARS = BoomParams.with_gravity("mars")
 
@@ -154,7 +154,7 @@ def test_tail_aids_converge_an_earth_tail_case_within_30_iterations() -> None:
     limits and crawls (ratio ~0.4 at radius ~0.03, status max_iterations after 30 iterations,
     measured); with the default (tail aids on) it converges in 10 iterations to a plan that
     re-simulates within 1 cm and keeps every limit (to the planner's clean tolerance)."""
-    from reachboom_gym.benchmarks.torque import MAX_ITERATIONS, NO_TAIL_AIDS
+    from studies.benchmarks.torque import MAX_ITERATIONS, NO_TAIL_AIDS
 
     x0, xg = sample_pairs(EARTH, 10, seed=6)[9]
     without = plan_case(make_planner(EARTH, **NO_TAIL_AIDS), x0, xg)

@@ -64,7 +64,7 @@ def test_train_each_algorithm_end_to_end(tmp_path: Path, algo: str, extra: list[
 @pytest.mark.slow
 def test_fixed_eval_suite_scores_the_same_goals(tmp_path: Path) -> None:
     """The eval env is re-seeded before every evaluation: the same goals each time."""
-    from policies.training import TrainConfig, train
+    from studies.training import TrainConfig, train
 
     res = train(
         TrainConfig(
@@ -107,7 +107,7 @@ def test_rl_zoo_cli_trains_on_reachboom(tmp_path: Path, conf: str | None) -> Non
 
 
 def test_bad_algo_raises() -> None:
-    from policies.training import TrainConfig
+    from studies.training import TrainConfig
 
     with pytest.raises(ValueError, match="unknown algo"):
         TrainConfig(algo="dqn")
@@ -116,12 +116,12 @@ def test_bad_algo_raises() -> None:
 
 
 def test_hyperparams_ship_with_the_package() -> None:
-    """The default YAML lives inside ``policies`` (package data), so an installed wheel can train."""
+    """The default YAML lives inside ``studies`` (package data), so an installed wheel can train."""
     from importlib.resources import files
 
-    from policies.training import HYPERPARAMS_DIR
+    from studies.training import HYPERPARAMS_DIR
 
     for algo in ("ppo", "sac"):
-        res = files("policies") / "hyperparams" / f"{algo}.yml"
+        res = files("studies") / "hyperparams" / f"{algo}.yml"
         assert res.is_file(), res
         assert (HYPERPARAMS_DIR / f"{algo}.yml").is_file()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from reachboom_gym.benchmarks import load_suite, suite_names
+from studies.benchmarks import load_suite, suite_names
 
 
 @pytest.mark.slow

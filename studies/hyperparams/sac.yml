@@ -30,7 +30,7 @@ ReachBoomGoal-v0:
     - gymnasium.wrappers.RescaleAction:
         min_action: -1.0
         max_action: 1.0
-    - policies.training.JointStateGoalObservation
+    - studies.training.JointStateGoalObservation
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   n_envs: 8
   n_timesteps: !!float 5e5

@@ -15,7 +15,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from policies.reproduction import (
+from reachboom_gym.backends.dynamixel.config import DynamixelConfig, prototype_config_path
+from reachboom_gym.config import ACTUATOR_LIMIT_PRESETS, PAPER_REACH_GOAL, PAPER_REACH_INIT
+from reachboom_gym.model import inverse_kinematics
+from studies.reproduction import (
     LEVELS,
     VERDICTS,
     PaperSettings,
@@ -31,9 +34,6 @@ from policies.reproduction import (
     settling_time,
     task_states,
 )
-from reachboom_gym.backends.dynamixel.config import DynamixelConfig, prototype_config_path
-from reachboom_gym.config import ACTUATOR_LIMIT_PRESETS, PAPER_REACH_GOAL, PAPER_REACH_INIT
-from reachboom_gym.model import inverse_kinematics
 
 BUDGET = os.environ.get("REACHBOOM_BUDGET", "full")
 FIGURES = (

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from policies.robustness import (
+from studies.robustness import (
     DEFAULT_POLICIES,
     DEFAULT_STRESS_POLICIES,
     StudyConfig,
@@ -166,8 +166,8 @@ def test_physical_bounds_agree_with_what_happened() -> None:
 
 
 def test_safety_is_judged_on_the_true_state_not_the_noisy_observation() -> None:
-    from policies.robustness import TrueStateRecorder, violation_kinds
     from reachboom_gym.perturbations import make_env
+    from studies.robustness import TrueStateRecorder, violation_kinds
 
     env = TrueStateRecorder(make_env("sensor_noise", 0.003, seed=0, gravity="mars"))
     obs, _ = env.reset(seed=0)  # at rest, retracted: d3 = 0.05 m, the lower limit
@@ -185,7 +185,7 @@ def test_safety_is_judged_on_the_true_state_not_the_noisy_observation() -> None:
 
 def test_a_revised_policy_is_recomputed_not_resumed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import policies.registry as registry
-    from policies.sweep import cell_key
+    from studies.sweep import cell_key
 
     cfg = StudyConfig(policies=("pd", "pd_saturated"), grid={"delay": (1.0,)}, stress_grid={}, goals=1)
     first = run_study(cfg, tmp_path / "cells.jsonl", workers=1, progress=False)

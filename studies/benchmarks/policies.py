@@ -18,9 +18,9 @@ from functools import partial
 
 import numpy as np
 
-from reachboom_gym.benchmarks import Row, median, percentile, row, time_call
 from reachboom_gym.config import ACTUATOR_LIMIT_PRESETS, PAPER_REACH_GOAL, PAPER_REACH_INIT
 from reachboom_gym.model import BoomParams, accel_matrices, discrete_step, inverse_kinematics
+from studies.benchmarks import Row, median, percentile, row, time_call
 
 SUITE = "policies"
 

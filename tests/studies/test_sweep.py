@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from policies.robustness import StudyConfig, run_cell
-from policies.sweep import cell_key, read_results, run_sweep
+from studies.robustness import StudyConfig, run_cell
+from studies.sweep import cell_key, read_results, run_sweep
 
 CELLS = StudyConfig(policies=("pd_saturated",), grid={"delay": (1.0, 2.0), "push": (0.012,)}, goals=2).cells()
 

@@ -33,10 +33,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from reachboom_gym.benchmarks import Row, median, percentile, row
 from reachboom_gym.model import GRAVITY_PRESETS, BoomParams, inverse_kinematics, rollout
 from reachboom_gym.model.safety import is_holdable
 from reachboom_gym.plotting import save_figure
+from studies.benchmarks import Row, median, percentile, row
 
 FloatArray = NDArray[np.float64]
 

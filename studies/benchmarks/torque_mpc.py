@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from reachboom_gym.benchmarks import Row, median, row
 from reachboom_gym.plotting import save_figure
+from studies.benchmarks import Row, median, row
 
 #: Gravity presets of the closed-loop suite.
 PRESETS: tuple[str, ...] = ("earth", "mars", "moon", "zero")

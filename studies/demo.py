@@ -20,7 +20,7 @@ from policies.evaluation import EvaluationReport, count_violations, paper_reach_
 from policies.mpc import MPCPolicy
 from policies.open_loop import OpenLoopPolicy
 from policies.pd import PDPolicy
-from policies.plots import plot_efforts, plot_joints, plot_paths_3d
+from studies.plots import plot_efforts, plot_joints, plot_paths_3d
 
 #: Actuator limits so large the plant never clips (the paper's unsaturated PD), rad/s^2, rad/s^2, m/s^2.
 UNCLIPPED = (1e6, 1e6, 1e6)

@@ -8,8 +8,8 @@ import pytest
 import torch
 
 import reachboom_gym  # noqa: F401
-from policies.distill import DistillConfig, distill, features
 from policies.mpc import MPCPolicy
+from studies.distill import DistillConfig, distill, features
 
 TINY = {
     "bc_episodes": 2,

@@ -29,7 +29,7 @@ from reachboom_gym.backends.dynamixel.bus import BusError, MotorBus
 from reachboom_gym.backends.dynamixel.config import DynamixelConfig
 from reachboom_gym.backends.dynamixel.runner import read_log, summarize_log
 from reachboom_gym.backends.emulator import EmulatorProcess
-from reachboom_gym.benchmarks import Row, median, percentile, row
+from studies.benchmarks import Row, median, percentile, row
 
 SUITE = "hardware"
 STATE = ("Present_Load", "Present_Velocity", "Present_Position")

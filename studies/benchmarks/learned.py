@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reachboom_gym.benchmarks import Row, median, percentile, row
+from studies.benchmarks import Row, median, percentile, row
 
 
 def _observations(env: object, mpc: object, episodes: int) -> list[list[np.ndarray]]:

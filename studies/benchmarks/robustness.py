@@ -2,7 +2,7 @@
 >= 5 policies x >= 6 perturbations x 3 levels x >= 20 goals, in <= 20 minutes on 2 cores).
 
 ``small``: one tiny grid (MPC and saturated PD, two perturbations at one level, 2 goals). ``full``: the
-whole default grid of :class:`policies.robustness.StudyConfig`, local processes on every core, from
+whole default grid of :class:`studies.robustness.StudyConfig`, local processes on every core, from
 scratch. Rows: the wall time, the episodes per second, and per SCP-MPC variant the envelope cells meeting
 the target.
 """
@@ -14,11 +14,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from reachboom_gym.benchmarks import Row, row
+from studies.benchmarks import Row, row
 
 
 def run(budget: str) -> list[Row]:
-    from policies.robustness import StudyConfig, meets_target, run_study
+    from studies.robustness import StudyConfig, meets_target, run_study
 
     if budget == "small":
         cfg = StudyConfig(

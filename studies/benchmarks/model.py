@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from reachboom_gym.benchmarks import Row, median, row, time_call
 from reachboom_gym.model import BoomParams, discrete_step, linearize
+from studies.benchmarks import Row, median, row, time_call
 
 
 def run(budget: str) -> list[Row]:

@@ -22,8 +22,8 @@ from policies.evaluation import EpisodeRecord, EvaluationReport, evaluate, rando
 from policies.learned import MODELS_DIR, LearnedPolicy
 from reachboom_gym.plotting import save_figure
 
-#: First reset seed of the held-out test suite (training used other seeds; see policies.training and
-#: policies.distill for theirs).
+#: First reset seed of the held-out test suite (training used other seeds; see studies.training and
+#: studies.distill for theirs).
 TEST_SUITE_SEED = 500_000
 #: Shipped models in table order.
 SHIPPED = ("sac", "sac_her", "ppo", "distilled_mpc")

@@ -12,7 +12,7 @@ module changes two things only:
   total wall time and environment steps at the end.
 
 Algorithms: ``ppo`` and ``sac`` on ``ReachBoom-v0``; ``sac_her`` is SAC with SB3's
-``HerReplayBuffer`` on ``ReachBoomGoal-v0`` (its YAML entry sits in ``policies/hyperparams/sac.yml``).
+``HerReplayBuffer`` on ``ReachBoomGoal-v0`` (its YAML entry sits in ``studies/hyperparams/sac.yml``).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from stable_baselines3.common.callbacks import (
     ProgressBarCallback,
 )
 
-#: Algorithm name -> (rl_zoo3 algorithm, env id, YAML file in ``policies/hyperparams/``).
+#: Algorithm name -> (rl_zoo3 algorithm, env id, YAML file in ``studies/hyperparams/``).
 ALGORITHMS: dict[str, tuple[str, str, str]] = {
     "ppo": ("ppo", "ReachBoom-v0", "ppo.yml"),
     "sac": ("sac", "ReachBoom-v0", "sac.yml"),
@@ -49,7 +49,7 @@ EVAL_SUITE_SEED = 10_000
 #: File (in the run folder) of the VecNormalize statistics saved with ``best_model.zip``.
 BEST_VECNORMALIZE = "best_vecnormalize.pkl"
 
-#: The shipped ``policies/hyperparams`` folder (package data, so an installed wheel has it too).
+#: The shipped ``studies/hyperparams`` folder (package data, so an installed wheel has it too).
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 
 
@@ -68,7 +68,7 @@ class TrainConfig:
         eval_episodes: goals in the fixed validation suite.
         eval_seed: seed of the validation suite.
         save_freq: env steps between checkpoints (``-1``: none).
-        hyperparams: YAML file (``None``: ``policies/hyperparams/<algo>.yml``, shipped with the package).
+        hyperparams: YAML file (``None``: ``studies/hyperparams/<algo>.yml``, shipped with the package).
         overrides: hyperparameters that replace the YAML's (e.g. ``{"learning_starts": 100}``).
         env_kwargs: env keyword arguments that replace the YAML's ``env_kwargs``.
         progress: show SB3's progress bar.

@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 import reachboom_gym  # noqa: F401  (registers the envs)
-from reachboom_gym.benchmarks import Row, row
+from studies.benchmarks import Row, row
 
 SINGLE_TARGET = 80_000.0
 VECTOR_TARGET = 5_000_000.0
@@ -79,7 +79,7 @@ def _best_rates(
 
 
 def run(budget: str) -> list[Row]:
-    """The env suite's rows (see :mod:`reachboom_gym.benchmarks`)."""
+    """The env suite's rows (see :mod:`studies.benchmarks`)."""
     small = budget == "small"
     rows: list[Row] = []
 

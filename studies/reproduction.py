@@ -1494,7 +1494,7 @@ class ReproductionReport:
             + (f", {n['not run']} not run" if n["not run"] else "")
             + ".\n",
             self.claims_markdown(),
-            "Each verdict follows a rule fixed in `policies/reproduction.py` (in `results.json` with every "
+            "Each verdict follows a rule fixed in `studies/reproduction.py` (in `results.json` with every "
             "number):\n",
             "\n".join(f"- {c.id}: {c.rule}." for c in self.claims) + "\n",
             "### Where we differ from the paper\n",
