@@ -1,7 +1,7 @@
 """Extra nonlinear stage constraints for the SCP planner (g(x, u) <= 0 is safe).
 
-Each constraint follows the planner's ``StageConstraint`` protocol: ``evaluate(xs, us)`` takes the
-states (N + 1, 6) and inputs (N + 1, 3) of a trajectory (the last input repeated) and returns the
+Each follows the planner's :class:`~policies.scp.StageConstraint` protocol: ``evaluate(xs, us)`` takes
+the states (N + 1, 6) and inputs (N + 1, 3) of a trajectory (the last input repeated) and returns the
 values g (N + 1, m) and their Jacobians dg/dx (N + 1, m, 6), dg/du (N + 1, m, 3). The planner
 linearizes them about each iterate, g(x, u) ~ g_k + G_x (x - x_k) + G_u (u - u_k) <= 0, exactly like
 the dynamics, and reports the largest g per constraint name over the trajectory.
@@ -10,7 +10,6 @@ the dynamics, and reports the largest g per constraint name over the trajectory.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,17 +21,6 @@ from reachboom_gym.model.scalar import bending_row_scalar
 FloatArray = NDArray[np.float64]
 #: At most this many new rows are evaluated one by one in Python floats (see ``_moment_jacobians``).
 _SCALAR_ROWS = 4
-
-
-@runtime_checkable
-class StageConstraint(Protocol):
-    """A smooth per-step constraint g(x_k, u_k) <= 0 (m components), linearized by the planner."""
-
-    name: str
-
-    def evaluate(self, xs: FloatArray, us: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """xs (N+1, 6), us (N+1, 3) -> g (N+1, m), dg/dx (N+1, m, 6), dg/du (N+1, m, 3)."""
-        ...
 
 
 def _check_traj(xs: FloatArray, us: FloatArray) -> tuple[FloatArray, FloatArray]:

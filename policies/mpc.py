@@ -3,19 +3,27 @@
 Every step re-plans from the measured state [q, qd] to [q_goal, 0]. The first step of an episode (or
 after a goal change) is *cold*: a full SCP solve from the planner's initial guess. Every later step is
 *warm*: the previous plan shifted by one step (last state and input repeated), its first state replaced
-by the measurement, then ``iterations_per_step`` convex subproblems (1 QP for RTI), starting from the
-trust radius the previous step's (adaptive) update left. The first input of
-the new plan is applied; it lies within the actuator limits because they are variable bounds of the QP
-(and the base class clips to solver tolerance).
+by the measurement, then ``iterations_per_step`` convex subproblems (1 = RTI, one QP), starting from the
+trust radius the previous step's (adaptive) update left. The first input of the new plan is applied; it
+lies within the actuator limits because they are variable bounds of the QP.
 
-Offset-free option (``disturbance_gain`` > 0): a constant input disturbance w (joint friction, a
-model error) makes a plain MPC stop short of the goal when it asks for less than the disturbance near
-the goal. The policy then estimates w from the velocity innovation: with B_v the velocity rows of the
-discrete input matrix at the applied input, the measured next velocity minus the predicted one is
-B_v (w - w_hat), so w_hat <- w_hat + gain * B_v^-1 (v_measured - v_predicted), bounded by the
-actuator limits, and it applies u_plan - w_hat (clipped to the limits). It is integral action on the
-velocity error: it removes the friction offset, and it amplifies velocity noise by about
-gain / dt, which the robustness study measures.
+Which SCP machinery the closed loop runs (:mod:`policies.scp`). ``accel``: the paper's loop (fixed trust
+region) cold, then one QP per step. Torque models (``from_env`` defaults): *multiple shooting*
+(``feedback_rollout=False``, the QP's own iterate; the RTI steps never roll out either). The cold plan
+runs the SCvx ratio test and adaptive trust region with virtual control (the weight continuation of
+:data:`TORQUE_COLD_WEIGHTS`), hard state limits, and ends with one TV-LQR closed-loop rollout that must
+stay within ``FEEDBACK_TOL`` of the plan; the warm steps are RTI with :data:`TORQUE_RTI_WEIGHT`. It leaves
+out what the offline planner's single shooting adds: per-iterate feedback rollouts, the second-order
+(Lagrangian curvature) term, soft state limits and the tail aids. Measured on ``ReachBoomTorque-v0``
+(seeds 0-4 per gravity preset, docs/scp_design.md): without them 20/20 episodes at the goal within every
+limit, warm step ~7-11 ms; with them (``feedback_rollout=True``) 19/20 and ~20-55 ms, so they stay out.
+
+Offset-free option (``disturbance_gain`` > 0): a constant input disturbance w (joint friction, a model
+error) makes a plain MPC stop short of the goal. The policy estimates w from the velocity innovation:
+with B_v the velocity rows of the discrete input matrix at the applied input, the measured next velocity
+minus the predicted one is B_v (w - w_hat), so w_hat <- w_hat + gain * B_v^-1 (v_measured - v_predicted),
+bounded by the actuator limits, and it applies u_plan - w_hat (clipped). It is integral action on the
+velocity error; it amplifies velocity noise by about gain / dt, which the robustness study measures.
 
 If a subproblem fails (infeasible or a solver error), the policy falls back: first to the shifted
 previous plan (while it has inputs left), then to braking, u = -K_b qd (accel) or G(q) - K_b qd scaled
@@ -38,35 +46,24 @@ from reachboom_gym.model.dynamics import TORQUE_MODELS
 
 #: Default MPC horizon in seconds (the paper's 10 s planning window).
 DEFAULT_HORIZON_S = 10.0
-#: Stage weights of the torque-model MPC (positions 50x / 500x the paper's Q). With the paper's Q the
-#: receding-horizon plan keeps postponing the move to the end of its window (e.g. holding the boom
-#: 0.31 m short costs Q_33 * 0.31^2 = 2e-4 per step, less than accelerating its 9.4 kg reflected mass
-#: now), so the boom never deploys; measured on ReachBoomTorque-v0 (mars, seed 0).
+#: Stage weights of the torque-model MPC (positions 50x / 500x the paper's Q): with the paper's Q the
+#: receding plan keeps postponing the costly move against gravity and the boom never deploys.
 TORQUE_MPC_Q: tuple[float, ...] = (1.0, 1.0, 1.0, 0.01, 0.01, 0.01)
-#: Longest RK4 substep of the torque-model MPC's linearization, s: one RK4 step per 0.1 s control
-#: period (the env's plant uses 12; the closed loop absorbs the difference). Measured on
-#: ReachBoomTorque-v0 earth and mars, seeds 0-9 (with ``TORQUE_MPC_QP_EPS``): 20/20 at the goal in the
-#: same number of steps as with 0.05 s, worst torque / speed / bending margins equal to 1e-4, at half the
-#: linearization cost.
+#: Longest RK4 substep of the torque-model MPC's model, s (one per period: the same episodes as 0.05 s,
+#: at half the linearization cost; earth and mars seeds 0-9).
 TORQUE_MPC_SUBSTEP_S = 0.1
-#: PIQP tolerance of the torque-model MPC's QPs. One RTI step solves one QP of an unfinished SQP, whose
-#: linearization error is far above 1e-6; the planner's 1e-9 costs 2 more interior-point iterations
-#: (14 vs 12, ~0.5 ms) per step. Measured: the same episodes as with 1e-9 (earth, mars, seeds 0-9).
+#: PIQP tolerance of the torque-model MPC's QPs (one RTI QP is one step of an unfinished SQP; 1e-9
+#: costs 2 interior-point iterations more for the same episodes).
 TORQUE_MPC_QP_EPS = 1e-6
-#: Virtual-control penalty of the torque-model MPC's RTI steps (see ``act``).
+#: Virtual-control penalty of the torque-model MPC's RTI steps (at 10 an RTI step buys x_1 with virtual
+#: control and applies a dynamically inconsistent input).
 TORQUE_RTI_WEIGHT = 1e3
-#: Virtual-control penalties of a torque-model cold plan, tried in order until one plan is dynamically
-#: consistent (see :meth:`MPCPolicy.cold_plan`): first 1e3 from the planner's guess; then a continuation
-#: 10 -> 1e3 -> 1e4, each warm-started from the last. Why: the L1 penalty is exact only above the
-#: dynamics' multipliers, which the MPC's position weights make large: at 10 the plan from the retracted
-#: start "teleports" the boom 1.01 m in its first step (virtual control 1.01, ReachBoomTorque-v0 mars,
-#: seed 2) and the closed loop then runs at 10x the speed limit; 1e3 from the inverse-dynamics guess
-#: collapses the trust region on earth seeds 0 and 1, where 10 -> 1e3 ends consistent (|v|_1 < 1e-13).
+#: Virtual-control penalties of a torque-model cold plan, tried in order until a plan is dynamically
+#: consistent (:meth:`MPCPolicy.cold_plan`): 1e3 from the guess, then the continuation 10 -> 1e3 -> 1e4.
+#: The L1 penalty is exact only above the dynamics' multipliers (at 10 the plan can teleport the boom).
 TORQUE_COLD_WEIGHTS: tuple[float, ...] = (1e3, 10.0, 1e3, 1e4)
-#: Relative back-off of the joint-speed limits in the torque-model MPC's planner: the plan runs a coarser
-#: RK4 (``TORQUE_MPC_SUBSTEP_S``) than the env's plant, which then overshoots a planned speed at the limit
-#: by up to 8e-4 relative (measured, earth/mars seeds 0-9, at 0.05 s and at 0.1 s); 1 % keeps the plant
-#: within the true limit.
+#: Relative back-off of the joint-speed limits in the torque-model MPC's planner: the coarser RK4 model
+#: lets the 12-substep plant overshoot a planned limit speed by up to 8e-4 relative.
 TORQUE_MPC_SPEED_MARGIN = 0.01
 
 
@@ -188,9 +185,7 @@ class MPCPolicy(BasePolicy):
         overrides.setdefault("N", max(1, int(round(horizon_s / cfg.dt))))
         if cfg.dynamics in TORQUE_MODELS:
             overrides.setdefault("Q", TORQUE_MPC_Q)
-            # multiple shooting (the QP's own iterate): the RTI steps never roll out either, and a cold
-            # start at a joint stop (d3 = d_min) otherwise collapses the trust region (measured, mars)
-            overrides.setdefault("feedback_rollout", False)
+            overrides.setdefault("feedback_rollout", False)  # multiple shooting (module docstring)
             overrides.setdefault("substeps", max(1, int(np.ceil(cfg.dt / TORQUE_MPC_SUBSTEP_S - 1e-9))))
             if overrides.get("solver", "piqp") == "piqp":
                 overrides.setdefault("solver_eps", TORQUE_MPC_QP_EPS)
@@ -238,9 +233,6 @@ class MPCPolicy(BasePolicy):
             us = np.vstack((mem.inputs[1:], mem.inputs[-1:]))
             arrival = None if mem.arrival is None else max(self.min_arrival_steps, mem.arrival - 1)
             if self.iterations_per_step == 1 and self.planner.config.torque:  # RTI, fixed trust radius
-                # an expensive virtual control: at the SCP's 10 an RTI step buys x_1 with it and applies
-                # a dynamically inconsistent first input (measured: boom at 4x its speed limit, mars
-                # seed 2); the cold plan keeps the SCP's weight (1e3 there stalls earth, seed 0)
                 res = self.planner.rti_step(
                     x, x_goal, (xs, us), virtual_control_weight=TORQUE_RTI_WEIGHT, arrival_step=arrival
                 )
@@ -309,7 +301,7 @@ class MPCPolicy(BasePolicy):
         ``virtual_control_tol * N``). If none is, the last attempt is returned with status ``failed``
         and a message saying so (the policy then brakes and re-plans cold on the next step).
         """
-        weights = self.cold_weights or (float(self.planner.config.virtual_control_weight or 10.0),)
+        weights = self.cold_weights or (self.planner.problem.vc_weight,)
         res: ScpResult | None = None
         tried: list[str] = []
         for i, w in enumerate(weights):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from policies.constraints import BendingMomentConstraint
-from policies.reference_nlp import casadi_bending_moment, casadi_dynamics, solve_reference
+from tests.policies.oracles.reference_nlp import casadi_bending_moment, casadi_dynamics, solve_reference
 from policies.scp import ScpConfig, SCPPlanner
 from reachboom_gym.benchmarks.torque import RESIM_TOL, make_planner, paper_task, plan_case, sample_pairs
 from reachboom_gym.model import BoomParams, dynamics, rollout
