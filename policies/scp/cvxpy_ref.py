@@ -125,10 +125,10 @@ class CvxpyBackend:
             prob, var, dyn = self._build(vals)
         else:
             for key, par in self.par.items():
-                for pk, vk in (
-                    zip(par, vals[key], strict=True) if isinstance(par, list) else [(par, vals[key])]
-                ):
-                    pk.value = np.asarray(vk)
+                pairs = zip(par, vals[key], strict=True) if isinstance(par, list) else [(par, vals[key])]
+                for pk, vk in pairs:
+                    if pk is not None:
+                        pk.value = np.asarray(vk)
             prob, var, dyn = self.prob, self.var, self.dyn
         fail = SubSolution("failed", sub.xs, sub.us, float("nan"), np.zeros((n + 1, 0)), None, 0.0)
         try:
@@ -144,5 +144,5 @@ class CvxpyBackend:
         xs[0] = sub.x0
         v_abs = float(np.sum(np.abs(var["v"].value))) if var["v"] is not None else 0.0
         slacks = np.array(var["s"].value) if var["s"] is not None else np.zeros((n + 1, self.m))
-        duals: FloatArray = np.array([np.asarray(d.dual_value, dtype=float) for d in dyn])
+        duals: FloatArray = -np.array([np.asarray(d.dual_value, dtype=float) for d in dyn])  # as -y of PIQP
         return SubSolution("solved", xs, np.array(var["u"].value), v_abs, slacks, duals, t)

@@ -71,7 +71,8 @@ def model_value(problem: Problem, sub: Subproblem, sol: SubSolution) -> tuple[fl
     """The convex model L at a solution (its objective up to a constant, in the merit's terms) and its
     violation |v|_1 + |s|_1 over the ``clean`` rows."""
     lin = problem.cost(sol.xs, sol.us, sub.x_goal, sub.weights)
-    lin += (sub.vc_weight * sol.v_abs if sol.v_abs else 0.0) + float(np.sum(sol.slacks @ sub.slack_weights))
+    if np.isfinite(sub.vc_weight):  # (no virtual control: no slacks either, every row is hard)
+        lin += sub.vc_weight * sol.v_abs + float(np.sum(sol.slacks @ sub.slack_weights))
     dx, du = sol.xs - sub.xs, sol.us - sub.us
     if sub.blocks is not None:
         dz = np.concatenate((dx[:-1], du), axis=1)

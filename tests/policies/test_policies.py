@@ -114,7 +114,7 @@ def test_mpc_reaches_random_goals_within_limits(speed_limits: bool) -> None:
 def test_mpc_falls_back_and_says_so() -> None:
     # RTI subproblems without virtual control and with speed limits: start beyond the boom's speed
     # limit 1 cm before full extension, where no input can keep it in range -> infeasible every step
-    planner = SCPPlanner(ScpConfig(N=20, speed_limits=True, virtual_control=False))
+    planner = SCPPlanner(ScpConfig(N=20, speed_limits=True))
     pol = MPCPolicy(planner)
     xg = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     ok = pol.act(np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), xg)
@@ -124,7 +124,7 @@ def test_mpc_falls_back_and_says_so() -> None:
     u = pol.act(bad, xg)
     assert pol.last_info["status"] == "infeasible" and pol.last_info["fallback"] == "shifted_plan"
     np.testing.assert_allclose(u, 0.0, atol=1e-6)  # the previous plan's next input
-    fresh = MPCPolicy(SCPPlanner(ScpConfig(N=20, speed_limits=True, virtual_control=False)))
+    fresh = MPCPolicy(SCPPlanner(ScpConfig(N=20, speed_limits=True)))
     u = fresh.act(bad, xg)
     assert fresh.last_info["fallback"] == "brake"
     np.testing.assert_allclose(u, [0.0, 0.0, -0.5])  # -K_b qd, clipped at the boom's limit

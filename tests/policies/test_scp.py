@@ -66,16 +66,20 @@ def test_other_limit_levels_match_single_qp(level: str) -> None:
     assert np.all(np.abs(res.inputs) <= np.array(u_max) + 1e-6)
 
 
-def test_adaptive_trust_region_and_rollout_guess_reach_the_same_optimum() -> None:
-    base = SCPPlanner(ScpConfig(initial_guess="straight")).plan(X0, XG)
+def test_adaptive_trust_region_reaches_the_same_optimum() -> None:
+    base = SCPPlanner(ScpConfig()).plan(X0, XG)
     assert base.status == "converged"
-    other = SCPPlanner(ScpConfig(trust_region="adaptive", initial_guess="rollout")).plan(X0, XG)
+    assert "exact" in base.message  # the linear problem stops once the trust region is inactive (KKT)
+    other = SCPPlanner(ScpConfig(trust_region="adaptive")).plan(X0, XG)
     assert other.status == "converged"
     assert abs(other.cost - base.cost) / base.cost < 1e-5
     # the paper's radius-1 box really bounds each step
-    fixed = SCPPlanner(ScpConfig(initial_guess="rollout", max_iterations=1)).plan(X0, XG)
-    # (centre clipped into the limits backed off by limit_margin: d3 = 0.05 m + 1e-6 * 0.975 m)
+    fixed = SCPPlanner(ScpConfig(max_iterations=1)).plan(X0, XG)
+    # (centre clipped into the limits backed off by LIMIT_MARGIN: d3 = 0.05 m + 1e-6 * 0.975 m)
     assert np.max(np.abs(fixed.states - X0)) <= 1.0 + 1e-6
+    # OSQP (ADMM, eps-accurate) keeps the paper's rule: one more iteration to the same optimum
+    osqp = SCPPlanner(ScpConfig(solver="osqp")).plan(X0, XG)
+    assert osqp.iterations == base.iterations + 1 and abs(osqp.cost - base.cost) / base.cost < 1e-5
 
 
 def test_osqp_plans_repeat_exactly() -> None:
@@ -128,30 +132,37 @@ def test_nonlinear_stage_constraint_binds_and_changes_the_plan() -> None:
 def test_infeasible_subproblem_is_reported() -> None:
     # boom 1 cm short of full extension, deploying at 0.6 m/s with 0.5 m/s^2: it cannot stop in range
     x0 = np.array([0.0, 0.0, 1.99, 0.0, 0.0, 0.6])
-    res = SCPPlanner(ScpConfig(speed_limits=False, virtual_control=False)).plan(x0, XG)
+    res = SCPPlanner(ScpConfig(speed_limits=False)).plan(x0, XG)  # accel: no virtual control
     assert res.status == "infeasible"
     assert not res.success and res.costs == []
     assert "infeasible" in res.message
     # with virtual control every subproblem is feasible, but the plan is honestly not converged
-    soft = SCPPlanner(ScpConfig(speed_limits=False, virtual_control=True, max_iterations=10)).plan(x0, XG)
+    soft = SCPPlanner(ScpConfig(speed_limits=False, virtual_control_weight=10.0, max_iterations=10)).plan(
+        x0, XG
+    )
     assert soft.status == "max_iterations"
     assert soft.virtual_control_norm > 1e-3
 
 
-def test_straight_guess_can_make_the_first_subproblem_infeasible() -> None:
-    # found by hypothesis: a 2 rad swing in 4 s; the straight line ends 1.4 rad beyond what 0.075
-    # rad/s^2 can reach, so the paper's radius-1 box around it holds no dynamically feasible plan
+def test_feasible_guess_keeps_the_first_subproblem_feasible() -> None:
+    # a 2 rad swing in 4 s (found by hypothesis against a joint straight-line guess, which ends 1.4 rad
+    # beyond what 0.075 rad/s^2 can reach: the radius-1 box around it held no feasible plan); the
+    # zero-input rollout guess is dynamically feasible, so the first subproblem always is
     x0, xg = np.array([1.0, 0.0, 1.0, 0, 0, 0]), np.array([-1.0, 0.0, 1.0, 0, 0, 0])
-    res = SCPPlanner(ScpConfig(N=40, initial_guess="straight")).plan(x0, xg)
-    assert res.status == "infeasible"
-    ok = SCPPlanner(ScpConfig(N=40)).plan(x0, xg)  # default: the dynamically feasible rollout
+    planner = SCPPlanner(ScpConfig(N=40))
+    xs, us = planner.initial_guess(x0, xg)
+    assert np.all(us == 0) and np.max(np.abs(planner.dynamics_defect(xs, us))) == 0
+    ok = planner.plan(x0, xg)
     assert ok.status == "converged" and ok.constraint_max["u_max"] <= 0
 
 
 def test_failed_solver_is_reported() -> None:
     # one interior-point iteration cannot solve the QP: the solver reports it, the plan says failed
+    from policies.scp.subproblem import QPBackend
+
     planner = SCPPlanner(ScpConfig())
-    planner._ensure_qp(0).max_iter = 1
+    planner._backends[0] = QPBackend(planner.problem, 0, blocks=False)
+    planner._backends[0].qp.max_iter = 1
     res = planner.plan(X0, XG)
     assert res.status == "failed" and "subproblem 1" in res.message
 
@@ -180,7 +191,9 @@ def test_torque_models_by_name_converge(model: str) -> None:
         {"R": (-1.0, 1.0, 1.0)},
         {"solver": "gurobi"},
         {"trust_region": "elliptic"},
-        {"initial_guess": "random"},
+        {"virtual_control_weight": -1.0},
+        {"solver_eps": 0.0},
+        {"stationarity_tol": np.nan},
         {"trust_radius": 0.0},
         {"dynamics": "quadrotor"},
         {"constraints": (object(),)},
@@ -202,6 +215,8 @@ def test_bad_plan_inputs_raise() -> None:
         planner.plan(X0, XG, initial=(np.zeros((10, 6)), np.zeros((10, 3))))
     with pytest.raises(ValueError, match="unknown ScpConfig"):
         SCPPlanner(ScpConfig(), horizon=3)
+    with pytest.raises(ValueError, match="unknown ScpConfig"):  # a deleted option
+        SCPPlanner(ScpConfig(), polish=True)
     with pytest.raises(ValueError, match="max_iterations"):
         planner.plan(X0, XG, max_iterations=0)
     with pytest.raises(ValueError, match="trust_radius"):

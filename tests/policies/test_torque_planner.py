@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from policies.constraints import BendingMomentConstraint
-from tests.policies.oracles.reference_nlp import casadi_bending_moment, casadi_dynamics, solve_reference
-from policies.scp import ScpConfig, SCPPlanner
+from policies.scp import ScpConfig, SCPPlanner, model_defaults
+from policies.scp.config import ROLLOUT_MARGIN, SHRINK_MIN, TAIL_AIDS_AFTER, TRUST_SHRINK
 from reachboom_gym.benchmarks.torque import RESIM_TOL, make_planner, paper_task, plan_case, sample_pairs
 from reachboom_gym.model import BoomParams, dynamics, rollout
 from reachboom_gym.model.safety import bending_moment
+from tests.policies.oracles.reference_nlp import casadi_bending_moment, casadi_dynamics, solve_reference
 
 MARS = BoomParams.with_gravity("mars")
 
@@ -53,22 +54,19 @@ def test_reference_is_feasible_and_independent_of_its_guess() -> None:
 
 
 def test_paper_task_matches_ipopt_local_optimum() -> None:
-    """lagrangian, mars, the authors' weights, N = 100, dt = 0.1: SCP cost = IPOPT cost to 0.1 %.
+    """lagrangian, mars, the authors' weights, N = 100, dt = 0.1: SCP cost = IPOPT cost to 0.2 %.
 
-    With ``polish`` (the QP's state-limit back-off released once converged, see ScpConfig); the default
-    plan keeps a 1e-3 back-off on the speed limit the boom rides and costs a little more."""
+    The plan is the optimum of the problem with the QP's state limits backed off by ROLLOUT_MARGIN of
+    each half-range (so rollouts stay inside the true ones): the boom rides its speed limit, and the
+    back-off costs it 0.14 % against IPOPT at the true limit."""
     x0, xg = paper_task(MARS)
-    planner = make_planner(MARS, "lagrangian", polish=True)
-    res = planner.plan(x0, xg)
+    res = make_planner(MARS, "lagrangian").plan(x0, xg)
     assert res.status == "converged"
-    default = make_planner(MARS, "lagrangian").plan(x0, xg)
-    assert default.status == "converged"
-    assert res.cost <= default.cost + 1e-9 <= 1.003 * res.cost
     ref = solve_reference(
         x0, xg, MARS, "lagrangian", qd_max=MARS.qd_max, bending_moment_max=MARS.bending_moment_max
     )
     assert ref.success
-    assert res.cost == pytest.approx(ref.cost, rel=1e-3)
+    assert ref.cost <= res.cost <= 1.002 * ref.cost
     resim = rollout(x0, res.inputs, 0.1, MARS, "lagrangian")
     assert np.max(np.abs(resim - res.states)) <= RESIM_TOL
     assert max(v for v in res.constraint_max.values()) <= 1e-6
@@ -82,8 +80,8 @@ def test_speed_limit_binds_and_changes_the_plan() -> None:
     qd_max = np.asarray(MARS.qd_max)
     assert np.max(np.abs(free.states[:, 5])) > 1.2 * qd_max[2]  # the boom would deploy faster ...
     assert np.max(np.abs(held.states[:, 3:]) - qd_max) <= 1e-6  # ... but is held at its motor's speed
-    # active: at the limit less the QP's back-off (rollout_margin of the limit, see ScpConfig)
-    assert held.constraint_max["qd_max"] > -1.5 * ScpConfig().rollout_margin * qd_max[2]
+    # active: at the limit less the QP's back-off (ROLLOUT_MARGIN of the limit)
+    assert held.constraint_max["qd_max"] > -1.5 * ROLLOUT_MARGIN * qd_max[2]
     assert held.cost > free.cost
 
 
@@ -134,18 +132,22 @@ EARTH = BoomParams.with_gravity("earth")
 def test_second_order_correction_puts_the_qp_plan_on_the_nonlinear_dynamics() -> None:
     """The correction subproblem (same linearization, affine term + the first solution's defect) has a
     much smaller one-step defect and closed-loop rollout gap than the first solution (second order)."""
+    from dataclasses import replace
+
     x0, xg = sample_pairs(EARTH, 10, seed=6)[9]
     planner = make_planner(EARTH)
-    planner._reset_plan_state()
-    xs, us = planner.inverse_dynamics_guess(x0, xg)
-    st, x1, u1, *_ = planner.solve_subproblem(x0, xg, xs, us, 0.05)
-    assert st == "solved"
-    d1 = planner.dynamics_defect(x1, u1)
-    gap1 = np.max(np.abs(planner.feedback_rollout(x1, u1, x0, planner._last_ab)[0] - x1))
-    st, x2, u2, *_ = planner.solve_subproblem(x0, xg, xs, us, 0.05, correction=-d1)
-    assert st == "solved"
-    gap2 = np.max(np.abs(planner.feedback_rollout(x2, u2, x0, planner._last_ab)[0] - x2))
-    assert np.max(np.abs(planner.dynamics_defect(x2, u2))) < 0.3 * np.max(np.abs(d1))
+    st = planner._start(x0, xg, None, None, 0.05, None, fresh=True)
+    sub = planner.subproblem(st)
+    first = planner.solve_subproblem(sub)
+    assert first.status == "solved"
+    d1 = planner.dynamics_defect(first.xs, first.us)
+    second = planner.solve_subproblem(replace(sub, c=sub.c - d1))
+    assert second.status == "solved"
+    gap1, gap2 = (
+        np.max(np.abs(planner.feedback_rollout(s.xs, s.us, x0, (sub.a, sub.b))[0] - s.xs))
+        for s in (first, second)
+    )
+    assert np.max(np.abs(planner.dynamics_defect(second.xs, second.us))) < 0.3 * np.max(np.abs(d1))
     assert gap2 < 0.3 * gap1
 
 
@@ -163,44 +165,25 @@ def test_tail_aids_converge_an_earth_tail_case_within_30_iterations() -> None:
     rec = plan_case(planner, x0, xg)
     assert rec["converged"], rec["message"]
     assert rec["iterations"] <= MAX_ITERATIONS
-    after = planner.config.tail_aids_after  # the correction QP from iteration after + 1 on
-    assert rec["qp_solves"] == rec["iterations"] + max(0, rec["iterations"] - after)
+    # the correction QP from iteration TAIL_AIDS_AFTER + 1 on
+    assert rec["qp_solves"] == rec["iterations"] + max(0, rec["iterations"] - TAIL_AIDS_AFTER)
     assert rec["resim_error"] <= RESIM_TOL
     # within every limit up to the planner's "clean" tolerance (violations summed <= 1e-6 N = 1e-4)
     assert max(rec["constraint_max"].values()) <= planner.config.virtual_control_tol * planner.config.N
 
 
-def test_interpolated_shrink_converges_a_stalled_bending_case_sooner() -> None:
-    """Suite case earth #99 (seed 6) ends pinned against the bending-moment limit at the start, where
-    the moment's curvature makes every step above ~1e-3 worse. Halving the radius per rejection spends
-    8 rejections and converges in 38 iterations (over the suite's 30); the interpolated shrink needs
-    one rejection and 29 iterations (measured). Compared without the 30 cap, with a margin, so the
-    test does not hinge on the exact count on another CPU."""
-    x0, xg = sample_pairs(EARTH, 100, seed=6)[99]
-    runs = {}
-    for interp in (False, True):
-        planner = make_planner(EARTH, max_iterations=80, shrink_interpolation=interp)
-        res = planner.plan(x0, xg, initial=planner.inverse_dynamics_guess(x0, xg))
-        rejected = sum(1 for t in planner.last_trace if t["ratio"] < planner.config.rho0)
-        runs[interp] = (res, rejected)
-    (halving, rej_h), (interp, rej_i) = runs[False], runs[True]
-    assert halving.success and interp.success
-    assert interp.iterations + 5 <= halving.iterations
-    assert rej_i < rej_h
-    assert interp.cost == pytest.approx(halving.cost, rel=1e-3)
-
-
 def test_rejected_radius_follows_the_quadratic_interpolation() -> None:
+    """A rejected step's radius is a* = 1 / (2 (1 - r)) times the step taken, clipped to [SHRINK_MIN,
+    TRUST_SHRINK] (a tail aid: earth suite case #99 converges in 29 iterations instead of 38)."""
+    x0, xg = paper_task(EARTH)
     planner = make_planner(EARTH)
-    c = planner.config
-    assert c.shrink_interpolation
-    # a* = 1 / (2 (1 - r)), clipped to [shrink_min, trust_shrink], times the step taken
-    assert planner._next_radius(-1.0, 1.0, 0.8) == pytest.approx(0.25 * 0.8)
-    assert planner._next_radius(-0.2, 1.0, 0.8) == pytest.approx(0.8 / (2 * 1.2))
-    assert planner._next_radius(-50.0, 1.0, 0.8) == pytest.approx(c.shrink_min * 0.8)
-    assert planner._next_radius(-np.inf, 1.0, 0.8) == pytest.approx(c.shrink_min * 0.8)
-    halving = make_planner(EARTH, shrink_interpolation=False)
-    assert halving._next_radius(-1.0, 1.0, 0.8) == pytest.approx(c.trust_shrink * 0.8)
+    st = planner._start(x0, xg, None, None, 1.0, None, fresh=True)
+    assert planner._next_radius(st, -1.0, 0.8) == pytest.approx(0.25 * 0.8)
+    assert planner._next_radius(st, -0.2, 0.8) == pytest.approx(0.8 / (2 * 1.2))
+    assert planner._next_radius(st, -50.0, 0.8) == pytest.approx(SHRINK_MIN * 0.8)
+    assert planner._next_radius(st, -np.inf, 0.8) == pytest.approx(SHRINK_MIN * 0.8)
+    halving = make_planner(EARTH, tail_aids=False)
+    assert halving._next_radius(st, -1.0, 0.8) == pytest.approx(TRUST_SHRINK * 0.8)
 
 
 def test_tail_aids_keep_the_paper_task_optimum_and_cost_it_no_qp() -> None:
@@ -211,56 +194,27 @@ def test_tail_aids_keep_the_paper_task_optimum_and_cost_it_no_qp() -> None:
     plain = make_planner(MARS, tail_aids=False).plan(x0, xg)
     assert aided.success and plain.success
     assert aided.cost == pytest.approx(plain.cost, rel=1e-3)
-    assert aided.iterations <= aided_config_after(MARS)
+    assert aided.iterations <= TAIL_AIDS_AFTER
     assert len(aided.qp_times) == aided.iterations
     assert max(aided.constraint_max.values()) <= 1e-6
-    # with the two gated aids from the first iteration the same plan solves twice the QPs
-    early = make_planner(MARS, tail_aids_after=0).plan(x0, xg)
-    assert early.success and len(early.qp_times) >= 2 * early.iterations - 1
 
 
-def aided_config_after(params: BoomParams) -> int:
-    return int(make_planner(params).config.tail_aids_after)
-
-
-def test_tail_aid_settings_resolve_and_validate() -> None:
-    on = ScpConfig(
-        dynamics="lagrangian",
-        params=EARTH,
-        u_max=EARTH.torque_max,
-        constraints=(BendingMomentConstraint(EARTH),),
-    ).resolved()  # fmt: skip  (default: on)
-    assert on.second_order_correction and on.model_scaling and on.tube_backoff and on.constraint_backoff
-    assert on.shrink_interpolation and on.backtracking == 1
-    off = ScpConfig(dynamics="lagrangian", params=EARTH, u_max=EARTH.torque_max, tail_aids=False).resolved()
-    assert not (
-        off.second_order_correction
-        or off.model_scaling
-        or off.tube_backoff
-        or off.constraint_backoff
-        or off.shrink_interpolation
-    )
-    assert off.backtracking == 0
-    one = ScpConfig(dynamics="lagrangian", params=EARTH, u_max=EARTH.torque_max, tail_aids=False,
-                    backtracking=2).resolved()  # fmt: skip
-    assert one.backtracking == 2 and not one.second_order_correction
-    # the aids need the adaptive single-shooting loop and a fast-path solver
-    for kw in ({"dynamics": "accel"}, {"solver": "cvxpy"}, {"feedback_rollout": False}):
-        cfg = ScpConfig(**{"dynamics": "lagrangian", "u_max": EARTH.torque_max, "tail_aids": True, **kw})
-        r = cfg.resolved()
-        assert not (r.second_order_correction or r.model_scaling or r.tube_backoff or r.backtracking)
-    bads: list[dict[str, float]] = [
-        {"backtracking": -1},
-        {"backtracking": 1.5},
-        {"model_scale_min": 0.0},
-        {"model_scale_min": 2.0},
-        {"tube_backoff_max": -1e-3},
-        {"constraint_backoff_max": np.nan},
-        {"shrink_min": 0.0},
-        {"shrink_min": 1.0},
-        {"tail_aids_after": -1},
-        {"tail_aids_after": 2.5},
-    ]
-    for bad in bads:
-        with pytest.raises(ValueError, match=next(iter(bad))):
-            ScpConfig(dynamics="lagrangian", **bad)
+def test_model_defaults_and_where_the_tail_aids_act() -> None:
+    torque = ScpConfig(dynamics="lagrangian", params=EARTH, u_max=EARTH.torque_max)
+    assert model_defaults(torque) == {
+        "speed_limits": True, "trust_region": "adaptive", "virtual_control_weight": 1e3,
+        "feedback_rollout": True, "tail_aids": True, "solver_eps": 1e-9,
+    }  # fmt: skip
+    shooting = model_defaults(ScpConfig(dynamics="lagrangian", feedback_rollout=False))
+    assert shooting["virtual_control_weight"] == 10.0 and shooting["feedback_rollout"] is False
+    accel = ScpConfig().resolved()
+    assert accel.trust_region == "fixed" and not accel.virtual_control and not accel.speed_limits
+    assert not accel.tail_aids and accel.resolved() == accel
+    assert SCPPlanner(torque)._aids and not SCPPlanner(torque, tail_aids=False)._aids
+    # the aids need the adaptive single-shooting loop
+    for kw in ({"dynamics": "accel"}, {"feedback_rollout": False}, {"trust_region": "fixed"}):
+        assert not SCPPlanner(torque, tail_aids=True, **kw)._aids
+    assert SCPPlanner(torque, solver="cvxpy")._aids  # the reference runs the same algorithm
+    for gone in ("polish", "tail_aids_after", "shrink_interpolation", "feedback_q", "initial_guess"):
+        with pytest.raises(ValueError, match="unknown ScpConfig"):
+            SCPPlanner(torque, **{gone: None})
