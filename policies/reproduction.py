@@ -1204,8 +1204,8 @@ def paper_differences(settings: PaperSettings | None = None) -> list[Difference]
         Difference(
             "SCP details not printed",
             "initial guess, stopping rule, solver settings",
-            "joint-space straight-line guess; stop when |ΔJ| < 1e-6 or the iterate moves < 1e-6; PIQP at "
-            "1e-9 "
+            "zero-input rollout guess (the start held); stop when |ΔJ| < 1e-6, the iterate moves < 1e-6 or "
+            "the trust region is inactive (exact: the problem is convex); PIQP at 1e-9 "
             "(CVXPY rebuilt every iteration also timed); fixed ∞-norm trust region of radius 1",
             "the converged plan is the convex problem's unique optimum, so none of these change the figures",
         ),

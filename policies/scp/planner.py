@@ -20,7 +20,7 @@ from policies.scp import config as cfg
 from policies.scp import rollouts
 from policies.scp.config import ScpConfig, ScpResult, check_fields
 from policies.scp.problem import FloatArray, Limits, Problem
-from policies.scp.subproblem import (  # fmt: skip
+from policies.scp.subproblem import (
     QPBackend,
     Subproblem,
     SubSolution,

@@ -14,8 +14,8 @@ distributions (median, p90, max) and a histogram PNG.
 
 The suite runs twice: with the default settings (the SCvx tail aids on: second-order correction and
 tube back-off of the state limits from iteration 6, backtracking, interpolated shrinking of a rejected
-step's radius, model curvature scaling, back-off rows for the bending moment; see
-:class:`policies.scp.ScpConfig`) and without the tail aids (:data:`NO_TAIL_AIDS`), for comparison.
+step's radius, model curvature scaling, back-off rows for the bending moment; docs/scp_design.md) and
+without the tail aids (:data:`NO_TAIL_AIDS`), for comparison.
 
 Speed: the ``lagrangian`` SCP plan of the paper's reach task (mars), default and without the tail aids,
 beside the paper-style loop (cvxpy rebuilt every iteration), and the RTI-style MPC step (one QP per
@@ -400,47 +400,13 @@ def write_results(configs: dict[str, dict[str, list[dict[str, Any]]]], rows: lis
             )
     lines += [
         "",
-        "The planner (see `policies/scp.py`): single shooting with a TV-LQR closed-loop rollout per",
-        "iterate (every iterate dynamically feasible), SCvx trust region, virtual control at 1e3 (with",
-        "feasible iterates it can only buy decreases a rollout cannot deliver), joint ranges and speed",
-        "limits as L1 rows charged exactly as in the merit (a rollout may sit a hair beyond a limit the",
-        "plan rides), the PSD part of the dynamics' Lagrangian curvature (from the last QP's duals) in the",
-        "QP, and the SCvx stationarity stop (model predicts < 1e-4 J with the trust region inactive).",
-        "",
-        "Without the tail aids the unconverged earth cases had slow tails: the rollout of a QP step",
-        "drifted off the planned trajectory (up to 10 % of the step) so the limits the QP rode were not",
-        "where the rollout met them, rollouts of larger steps crossed the speed and joint limits by more",
-        "than the fixed 1e-3 back-off (rejected every second iteration), plans riding the bending-moment",
-        "limit saw their rollouts cross it (ratio ~0.4 at radius ~0.02), and where the gravity-loaded",
-        "path has negative curvature the convex model was over-curved (ratio 1.7-2 at the maximum",
-        "radius). The tail aids (on by default) answer each (all in `ScpConfig`): a second-order",
-        "correction QP per iteration (the same subproblem with the dynamics' affine term corrected by its",
-        "solution's nonlinear defect, Nocedal & Wright section 18.3), one backtracking halving of a",
-        "rejected step (a rollout, no QP; Nocedal & Yuan), the model's whole curvature scaled down to 1/2",
-        "while the ratio stays above 1.1 on curvature-limited steps, the state limits' back-off set to",
-        "twice the last rollout's tracking error (1e-3 to 5e-2 of each half-range, a tube), and a",
-        "back-off row per bending-moment row. Measured on earth's 100 pairs while developing them",
-        "(converged within 30 iterations), added one at a time to the planner without them (86 %):",
-        "correction QP 92 %, + backtracking 93 %, + curvature scaling 95 %, + tube back-off 96 %,",
-        "+ constraint back-off rows",
-        "97 %; leaving one out of the first four: no correction QP 91 %, no backtracking 94 %, no",
-        "curvature scaling 94 %. Tried and left out (no gain or worse): extrapolating accepted steps",
-        "along their direction (the rollouts ran into limits), TV-LQR gains with Q = 100 I or from the QP",
-        "solution's linearization, projecting the stage block cost + curvature instead of the curvature",
-        "alone, not growing the radius back to a just-rejected one, scaling the tube with the radius,",
-        "correction QPs only on large defects or poor ratios. With the correction QP and the tube from",
-        "the first iteration the paper task took 8 QPs (or 6 iterations) instead of 4, 104-114 ms against",
-        "the 80 ms target, and the earth suite stopped at 97 %: the three cases left were long descents",
-        "(J still falling 4-9 % over the last five iterations). Per-merit-term traces of them showed two",
-        "causes, fixed since: rollouts crossing the theta1 speed limit by 2-5 % of it (tracking errors",
-        "above the tube's 1e-2 cap: the cap is 5e-2 now, earth 98 %), and a rejected step only halving",
-        "the radius while the bending moment's curvature made every step above ~1e-3 worse (the radius of",
-        "a rejected step is now the quadratic interpolation's a* = 1 / (2 (1 - ratio)) times the step, at",
-        "least 1/4 of it: 99 %). The correction QP and the tube start at iteration 6 (`tail_aids_after =",
-        "5`): a plan that converges in a few iterations, such as the paper task's 4, pays for neither",
-        "(measured on the earth suite: from iteration 5, 6 or 7 on 98 / 99 / 98 %, from the first 96 %).",
-        "`iterations` counts linearizations (the 30-iteration cap); the QP-solve column counts the",
-        "correction QPs too.",
+        "The planner (`policies/scp/`): single shooting with a TV-LQR closed-loop rollout per iterate,",
+        "SCvx trust region, virtual control at 1e3, joint ranges and speed limits as L1 rows charged as",
+        "in the merit, the PSD part of the dynamics' Lagrangian curvature, the SCvx stationarity stop, and",
+        "the tail aids (correction QP and tube from iteration 6, backtracking, model curvature scaling,",
+        "bending back-off rows, interpolated shrinking). docs/scp_design.md gives the reasons and the",
+        "measurements behind each. `iterations` counts linearizations (the 30-iteration cap); the",
+        "QP-solve column counts the correction QPs too.",
         "",
         "Cases that did not converge (generated): final trust radius, median SCvx ratio of the last five",
         "subproblems, and how much J fell over the last five accepted iterations (a slow tail: still",
