@@ -14,11 +14,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from policies.scp.config import StageConstraint
 from reachboom_gym.model import TORQUE_MODELS, BoomParams, check_model
 from reachboom_gym.model.safety import bending_moment_jacobians
 from reachboom_gym.model.scalar import bending_row_scalar
 
 FloatArray = NDArray[np.float64]
+__all__ = ["BendingMomentConstraint", "StageConstraint"]
 #: At most this many new rows are evaluated one by one in Python floats (see ``_moment_jacobians``).
 _SCALAR_ROWS = 4
 

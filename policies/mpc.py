@@ -16,7 +16,7 @@ stay within ``FEEDBACK_TOL`` of the plan; the warm steps are RTI with :data:`TOR
 out what the offline planner's single shooting adds: per-iterate feedback rollouts, the second-order
 (Lagrangian curvature) term, soft state limits and the tail aids. Measured on ``ReachBoomTorque-v0``
 (seeds 0-4 per gravity preset, docs/scp_design.md): without them 20/20 episodes at the goal within every
-limit, warm step ~7-11 ms; with them (``feedback_rollout=True``) 19/20 and ~20-55 ms, so they stay out.
+limit, warm step median 7-8 ms; with them (``feedback_rollout=True``) 19/20 and 19-36 ms: they stay out.
 
 Offset-free option (``disturbance_gain`` > 0): a constant input disturbance w (joint friction, a model
 error) makes a plain MPC stop short of the goal. The policy estimates w from the velocity innovation:

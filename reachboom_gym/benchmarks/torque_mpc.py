@@ -28,8 +28,11 @@ PRESETS: tuple[str, ...] = ("earth", "mars", "moon", "zero")
 SPEED_TOL = 1e-5
 
 
-def episode(gravity: str, seed: int, max_steps: int = 200) -> dict[str, Any]:
+def episode(gravity: str, seed: int, max_steps: int = 200, **overrides: Any) -> dict[str, Any]:
     """One torque-MPC episode; returns success, steps, final distance (m) and the worst limit excesses.
+
+    ``overrides``: :meth:`MPCPolicy.from_env` arguments (e.g. ``feedback_rollout=True``, the planner's
+    single shooting, docs/scp_design.md).
 
     Keys: ``success`` (bool, the env's), ``steps``, ``distance`` (m), ``action`` (max |u|/u_max - 1 of
     the applied input), ``speed`` (max |qd|/qd_max - 1 of the plant), ``bending`` (max root bending
@@ -45,7 +48,9 @@ def episode(gravity: str, seed: int, max_steps: int = 200) -> dict[str, Any]:
 
     env = gym.make("ReachBoomTorque-v0", gravity=gravity)
     cfg = env.unwrapped.config  # type: ignore[attr-defined]
-    pol = MPCPolicy.from_env(env, constraints=(BendingMomentConstraint(cfg.params, cfg.dynamics),))
+    pol = MPCPolicy.from_env(
+        env, constraints=(BendingMomentConstraint(cfg.params, cfg.dynamics),), **overrides
+    )
     obs, info = env.reset(seed=seed)
     out: dict[str, Any] = {"action": -np.inf, "speed": -np.inf, "bending": -np.inf, "fallbacks": 0}
     success, steps, cold_time = False, 0, float("nan")
