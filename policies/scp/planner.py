@@ -248,11 +248,8 @@ class SCPPlanner:
             st.vnorm = model_value(self.problem, sub, sol)[1]
             st.message = "one real-time iteration (RTI)"
         else:
-            st.status, st.vnorm, st.message = (
-                self._status(sol.status),
-                float("nan"),
-                f"RTI subproblem {sol.status}",
-            )
+            st.status, st.vnorm = self._status(sol.status), float("nan")
+            st.message = f"RTI subproblem {sol.status}"
         st.costs.append(self.problem.cost(st.xs, st.us, st.x_goal, st.weights))
         return self._result(st, t_start)
 
@@ -324,10 +321,8 @@ class SCPPlanner:
         st.qp_times.append(sol.time)
         st.duals = sol.duals
         if sol.status != "solved":
-            st.status, st.message = (
-                self._status(sol.status),
-                f"subproblem {st.iteration} {sol.status} (trust radius {st.radius:g})",
-            )
+            st.status = self._status(sol.status)
+            st.message = f"subproblem {st.iteration} {sol.status} (trust radius {st.radius:g})"
             return None
         lin, vnorm = model_value(p, sub, sol)
         step_tr = self._trust_step(st.xs, st.us, sol.xs, sol.us)
@@ -443,10 +438,8 @@ class SCPPlanner:
             ratio = (st.merit - me) / (alpha * step.predicted) if step.predicted > 0 else -np.inf
             if np.isfinite(ratio) and ratio >= c.rho1:
                 step.xs, step.us, step.merit, step.ratio = xe, ue, me, float(ratio)
-                st.gap, st.radius = (
-                    float(np.max(np.abs(xe - xt))),
-                    max(alpha * step.step_tr, cfg.TRUST_RADIUS_MIN),
-                )
+                st.gap = float(np.max(np.abs(xe - xt)))
+                st.radius = max(alpha * step.step_tr, cfg.TRUST_RADIUS_MIN)
                 step.cost = p.cost(xe, ue, st.x_goal, st.weights)
                 step.step = max(float(np.max(np.abs(xe - st.xs))), float(np.max(np.abs(ue - st.us))))
                 st.trace[-1].update(
@@ -482,12 +475,12 @@ class SCPPlanner:
                 st.slack_weight *= 10.0
                 st.merit = self._merit(st, st.xs, st.us)
         st.j_prev = step.cost
-        if clean and (settled or moved_little):
-            st.status, st.message = "converged", f"converged in {st.iteration} iterations"
-        elif clean and self._exact and step.step < r_used * (1.0 - 1e-6):
-            st.status, st.message = (
-                "converged",
-                f"converged in {st.iteration} iterations (trust region inactive, exact)",
+        plain = clean and (settled or moved_little)
+        exact = clean and not plain and self._exact and step.step < r_used * (1.0 - 1e-6)
+        if plain or exact:
+            st.status = "converged"
+            st.message = f"converged in {st.iteration} iterations" + (
+                " (trust region inactive, exact)" * exact
             )
         return st.status == "converged"
 
