@@ -20,11 +20,15 @@ import numpy as np
 
 from reachboom_gym.backends.dynamixel.calibration import JointCalibration
 from reachboom_gym.backends.dynamixel.config import DynamixelConfig
+from reachboom_gym.backends.dynamixel.control_table import BAUD_RATES
 from reachboom_gym.backends.dynamixel.units import RAD_PER_TICK
 from reachboom_gym.backends.emulator import protocol as p
 from reachboom_gym.backends.emulator.device import Device, MotorPhysics
 from reachboom_gym.backends.emulator.faults import REPLY_FAULTS, Fault
 from reachboom_gym.model import BoomParams, gravity_torque, mass_diagonal
+
+#: Three XL430s as they leave the factory: all ID 1 at 57600 baud (position mode, Return Delay 250 us...).
+FACTORY_MOTORS: list[dict[str, int]] = [{"ID": 1, "Baud_Rate": 1} for _ in range(3)]
 
 #: Viscous friction at the joints (N*m*s/rad, N*m*s/rad, N*s/m): a small, plausible value.
 JOINT_DAMPING = (0.02, 0.02, 0.5)
@@ -45,6 +49,10 @@ class BusStats:
     bytes_out: int = 0
     max_packet_gap_s: float = 0.0
     watchdog_trips: int = 0
+    #: packets no connected motor heard (sent at a baud rate none of them listens at)
+    unheard: int = 0
+    #: replies garbled because several motors share the ID they answer for
+    collisions: int = 0
 
 
 class EmulatedBus:
@@ -57,6 +65,13 @@ class EmulatedBus:
         physics: motor constants.
         plant_calibrations: the plant's true ticks -> joint maps (default: the config's), e.g. a
             hysteresis curve while the host assumes a linear one.
+        motors: per motor (joint order), register values to start from instead of the config's
+            (e.g. ``{"ID": 1, "Baud_Rate": 1}``: a motor fresh from the factory). By default each
+            motor has the config's ID and its baud rate.
+
+    The motors listen at their own Baud Rate(8): :meth:`handle` is told the host's baud rate (the
+    pty's termios speed) and a motor at another one hears nothing. Motors sharing an ID all act on a
+    packet to it and their replies collide (the host sees corrupt packets), as on a real bus.
     """
 
     def __init__(
@@ -66,13 +81,23 @@ class EmulatedBus:
         model_timing: bool = False,
         physics: MotorPhysics | None = None,
         plant_calibrations: list[JointCalibration] | None = None,
+        motors: list[dict[str, int]] | None = None,
     ) -> None:
         self.config = config
         self.params = params or BoomParams()
         self.model_timing = model_timing
         self.baudrate = config.baudrate
-        self.devices = {j.id: Device(j.id, physics or MotorPhysics()) for j in config.joints}
-        self.order = list(config.ids)
+        self.motors = [Device(j.id, physics or MotorPhysics()) for j in config.joints]
+        baud_code = {v: k for k, v in BAUD_RATES.items()}[config.baudrate]
+        if motors is not None and len(motors) != len(self.motors):
+            raise ValueError(f"motors must give {len(self.motors)} register dicts, got {len(motors)}")
+        for k, dev in enumerate(self.motors):
+            dev.set("Baud_Rate", baud_code)
+            for name, value in (motors[k] if motors is not None else {}).items():
+                dev.set(name, value)
+            dev.id = dev.get("ID")
+        self._listeners: list[Device] = list(self.motors)
+        self._collided: set[int] = set()
         self.cals = plant_calibrations or config.fresh_calibrations()
         self.faults: list[Fault] = []
         self.events: list[tuple[float, Fault]] = []
@@ -83,14 +108,27 @@ class EmulatedBus:
         self._bus_free = -math.inf
         self._qd_prev = np.zeros(3)
         self.vanish_at: float | None = None
+        self._baud = self.baudrate
         self.on_event: Callable[[str], None] | None = None
+
+    @property
+    def devices(self) -> dict[int, Device]:
+        """The motors by their present ID (of motors sharing an ID, the first in joint order)."""
+        out: dict[int, Device] = {}
+        for dev in self.motors:
+            out.setdefault(dev.id, dev)
+        return out
+
+    def connect(self, joints: list[int]) -> None:
+        """Plug only the motors of these joint indices (0..2) into the bus; the others hear nothing."""
+        for k, dev in enumerate(self.motors):
+            dev.connected = k in joints
 
     # ---- plant ---------------------------------------------------------------------------
     def joint_state(self) -> np.ndarray:
         """True joint state x (6,) of the plant: rad, rad, m, rad/s, rad/s, m/s."""
         q, qd = np.zeros(3), np.zeros(3)
-        for i, dxl_id in enumerate(self.order):
-            dev = self.devices[dxl_id]
+        for i, dev in enumerate(self.motors):
             q[i] = self.cals[i].measure(dev.shaft_ticks)
             qd[i] = self.cals[i].slope(dev.shaft_ticks, dev.velocity) * dev.velocity
         return np.concatenate((q, qd))
@@ -98,8 +136,7 @@ class EmulatedBus:
     def set_joint_state(self, q: np.ndarray) -> None:
         """Place the shafts at joint positions q (3,) (motors at rest, counters = shaft)."""
         q = np.asarray(q, dtype=float).reshape(3)
-        for i, dxl_id in enumerate(self.order):
-            dev = self.devices[dxl_id]
+        for i, dev in enumerate(self.motors):
             dev.shaft_ticks = float(self.cals[i].to_ticks(q[i]))
             self.cals[i].reset_state(q[i])
             dev.velocity = dev.trajectory = 0.0
@@ -119,11 +156,10 @@ class EmulatedBus:
         g = gravity_torque(q, self.params)
         m = mass_diagonal(q, self.params, "lagrangian")
         tau_joint = m * qdd + np.asarray(JOINT_DAMPING) * qd
-        for i, dxl_id in enumerate(self.order):
-            dev = self.devices[dxl_id]
+        for i, dev in enumerate(self.motors):
             gain = self.cals[i].slope(dev.shaft_ticks, dev.velocity) / RAD_PER_TICK  # joint units / shaft rad
             dev.load_torque = float((g[i] + tau_joint[i]) * gain)
-            if dev.watchdog(now, max(self.last_packet, self.heard_at)):
+            if dev.watchdog(now, max(dev.last_heard, self.heard_at)):
                 self.stats.watchdog_trips += 1
             dev.step(dt, float(g[i] * gain))
 
@@ -135,13 +171,13 @@ class EmulatedBus:
             self.events.append((now + fault.after_s, fault))
 
     def _fire(self, f: Fault, now: float) -> None:
-        ids = f.ids if f.ids is not None else tuple(self.order)
+        hit = [d for d in self.motors if f.ids is None or d.id in f.ids]
         if f.kind == "overload":
-            for i in ids:
-                self.devices[i].shutdown(5)
+            for d in hit:
+                d.shutdown(5)
         elif f.kind == "reboot":
-            for i in ids:
-                self.devices[i].reboot()
+            for d in hit:
+                d.reboot()
         elif f.kind == "vanish":
             self.vanish_at = now
         if self.on_event is not None:
@@ -149,7 +185,17 @@ class EmulatedBus:
 
     # ---- protocol ------------------------------------------------------------------------
     def _byte_time(self, n: int) -> float:
-        return n * 10.0 / self.baudrate if self.model_timing else 0.0
+        return n * 10.0 / self._baud if self.model_timing else 0.0
+
+    def _find(self, dxl_id: int) -> Device | None:
+        """The listening motor with this ID (several: the first; their replies will collide)."""
+        found = [d for d in self._listeners if d.id == dxl_id]
+        if len(found) > 1:
+            self._collided.add(dxl_id)
+        return found[0] if found else None
+
+    def _find_all(self, dxl_id: int) -> list[Device]:
+        return [d for d in self._listeners if d.id == dxl_id]
 
     def _reply_faults(self, dxl_id: int) -> list[Fault]:
         hit = []
@@ -173,6 +219,9 @@ class EmulatedBus:
         """
         t_end = t + self._byte_time(len(pkt))
         delay = 0.0
+        if any(i in self._collided for i in ids):  # two motors talk at once: the bytes are garbled
+            self.stats.collisions += 1
+            pkt = pkt[:7] + bytes(b & 0x5A for b in pkt[7:])
         for i in ids:
             for f in self._reply_faults(i):
                 if f.kind == "drop":
@@ -193,15 +242,27 @@ class EmulatedBus:
     def _rdt(self, dev: Device) -> float:
         return dev.get("Return_Delay_Time") * 2e-6
 
-    def handle(self, pkt: p.Packet, now: float) -> list[tuple[float, bytes]]:
-        """Serve one instruction packet; return [(send time, bytes)] of the replies."""
+    def handle(self, pkt: p.Packet, now: float, host_baud: int | None = None) -> list[tuple[float, bytes]]:
+        """Serve one instruction packet; return [(send time, bytes)] of the replies.
+
+        ``host_baud``: the bit rate the host sent it at (None: every motor's own); only connected
+        motors listening at that rate hear it (and count it for their Bus Watchdog).
+        """
         self.stats.packets += 1
         self.stats.bytes_in += len(pkt.raw)
         out: list[tuple[float, bytes]] = []
+        self._baud = host_baud or self.baudrate
+        self._listeners = [
+            d for d in self.motors if d.connected and (host_baud is None or d.baudrate == host_baud)
+        ]
+        self._collided = set()
+        if not self._listeners:
+            self.stats.unheard += 1
+            return out
         # half duplex: a packet occupies the wire for its transfer time after whatever came before
         t = max(now, self._bus_free) + self._byte_time(len(pkt.raw))
         self._bus_free = t
-        dev = self.devices.get(pkt.id)
+        dev = self._find(pkt.id)
         if not pkt.crc_ok:
             self.stats.bad_crc += 1
             if dev is not None:
@@ -209,6 +270,8 @@ class EmulatedBus:
                     out, t + self._rdt(dev), [dev.id], p.build_status(dev.id, dev.error_byte(p.ERR_CRC))
                 )
             return out
+        for d in self._listeners:  # a valid instruction packet: the motors' Bus Watchdogs restart
+            d.last_heard = now
         if math.isfinite(self.last_packet) and self.stats.packets > 1:
             self.stats.max_packet_gap_s = max(self.stats.max_packet_gap_s, now - self.last_packet)
         self.last_packet = now
@@ -228,17 +291,28 @@ class EmulatedBus:
         return out
 
     def _status(
-        self, out: list, t: float, dev: Device, err: int, params: bytes = b"", read: bool = False
+        self,
+        out: list,
+        t: float,
+        dev: Device,
+        err: int,
+        params: bytes = b"",
+        read: bool = False,
+        dxl_id: int | None = None,
     ) -> float:
         level = dev.get("Status_Return_Level")
         if level == 0 or (level == 1 and not read):
             return t
-        return self._emit(
-            out, t + self._rdt(dev), [dev.id], p.build_status(dev.id, dev.error_byte(err), params)
-        )
+        i = dev.id if dxl_id is None else dxl_id
+        return self._emit(out, t + self._rdt(dev), [i], p.build_status(i, dev.error_byte(err), params))
 
     def _ping(self, pkt: p.Packet, dev: Device | None, now: float, t: float, out: list) -> None:
-        targets = [self.devices[i] for i in sorted(self.devices)] if pkt.id == p.BROADCAST_ID else [dev]
+        if pkt.id == p.BROADCAST_ID:
+            targets: list[Device | None] = sorted(self._listeners, key=lambda d: d.id)
+            ids = [d.id for d in self._listeners]
+            self._collided |= {i for i in ids if ids.count(i) > 1}
+        else:
+            targets = [dev]
         for d in targets:
             if d is None:
                 continue
@@ -261,17 +335,20 @@ class EmulatedBus:
             return
         addr, data = _u16(pkt.params, 0), pkt.params[2:]
         if pkt.id == p.BROADCAST_ID:
-            for d in self.devices.values():
+            for d in self._listeners:
                 d.write(addr, data)
         elif dev is not None:
-            self._status(out, t, dev, dev.write(addr, data))
+            old_id = dev.id  # an ID write answers from the old ID, then takes effect
+            for other in self._find_all(pkt.id)[1:]:
+                other.write(addr, data)
+            self._status(out, t, dev, dev.write(addr, data), dxl_id=old_id)
 
     def _sync_read(self, pkt: p.Packet, dev: Device | None, now: float, t: float, out: list) -> None:
         if pkt.id != p.BROADCAST_ID or len(pkt.params) < 5:
             return
         addr, length = _u16(pkt.params, 0), _u16(pkt.params, 2)
         for i in pkt.params[4:]:
-            d = self.devices.get(i)
+            d = self._find(i)
             if d is None:
                 continue
             err, data = d.read(addr, length, now)
@@ -282,14 +359,15 @@ class EmulatedBus:
         if pkt.id != p.BROADCAST_ID or len(pkt.params) < 5:
             return
         addr, length = _u16(pkt.params, 0), _u16(pkt.params, 2)
-        ids = [i for i in pkt.params[4:] if i in self.devices]
+        ids = [i for i in pkt.params[4:] if self._find(i) is not None]
         if not ids:
             return
         n = len(ids)
         size = 1 + n * (length + 4)
         body = bytearray(p.HEADER + bytes([p.BROADCAST_ID, size & 0xFF, size >> 8, p.STATUS]))
         for k, i in enumerate(ids):
-            d = self.devices[i]
+            d = self._find(i)
+            assert d is not None
             err, data = d.read(addr, length, now)
             body += bytes([d.error_byte(err), i]) + data
             crc = p.crc16(body)
@@ -297,7 +375,7 @@ class EmulatedBus:
                 body += bytes([crc & 0xFF, crc >> 8])
         crc = p.crc16(body)
         pkt_bytes = bytes(body) + bytes([crc & 0xFF, crc >> 8])
-        rdt = max(self._rdt(self.devices[i]) for i in ids)
+        rdt = max(self._rdt(d) for d in self._listeners if d.id in ids)
         self._emit(out, t + rdt, ids, pkt_bytes)
 
     def _sync_write(self, pkt: p.Packet, dev: Device | None, now: float, t: float, out: list) -> None:
@@ -306,8 +384,7 @@ class EmulatedBus:
         addr, length = _u16(pkt.params, 0), _u16(pkt.params, 2)
         blocks = pkt.params[4:]
         for k in range(0, len(blocks) - length, length + 1):
-            d = self.devices.get(blocks[k])
-            if d is not None:
+            for d in self._find_all(blocks[k]):
                 d.write(addr, blocks[k + 1 : k + 1 + length])
 
     def _bulk_read(self, pkt: p.Packet, dev: Device | None, now: float, t: float, out: list) -> None:
@@ -315,7 +392,7 @@ class EmulatedBus:
             return
         prm = pkt.params
         for k in range(0, len(prm) - 4, 5):
-            d = self.devices.get(prm[k])
+            d = self._find(prm[k])
             if d is None:
                 continue
             err, data = d.read(_u16(prm, k + 1), _u16(prm, k + 3), now)
@@ -325,15 +402,15 @@ class EmulatedBus:
         prm, k = pkt.params, 0
         while k + 5 <= len(prm):
             length = _u16(prm, k + 3)
-            d = self.devices.get(prm[k])
-            if d is not None:
+            for d in self._find_all(prm[k]):
                 d.write(_u16(prm, k + 1), prm[k + 5 : k + 5 + length])
             k += 5 + length
 
     def _reboot(self, pkt: p.Packet, dev: Device | None, now: float, t: float, out: list) -> None:
         if dev is not None:
             self._status(out, t, dev, 0)
-            dev.reboot()
+            for d in self._find_all(pkt.id):
+                d.reboot()
 
     def _clear(self, pkt: p.Packet, dev: Device | None, now: float, t: float, out: list) -> None:
         if dev is None:

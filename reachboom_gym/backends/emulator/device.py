@@ -10,8 +10,18 @@ The motor model (velocity control mode, operating mode 1):
   the bus from the boom model) in 0.1 % of the stall torque; a load above the stall torque for longer
   than ``overload_time`` trips the Overload error (torque off, Alert bit set) like the real firmware.
 
-Present Position is multi-turn in velocity mode; a reboot keeps the shaft where it is but restarts
-the turn counter inside [0, 4095] (the multi-turn position is lost), and resets RAM.
+Present Position is multi-turn in velocity mode (Actual Position + Homing Offset(20)); a reboot keeps
+the shaft where it is and the EEPROM (ID, baud rate, mode, limits, homing offset), restarts the turn
+counter inside [0, 4095] (the multi-turn position is lost) and resets RAM.
+
+Bus Watchdog(98), as the e-Manual states it: 0 disables it and clears its error, 1..127 arms it (20 ms
+units) while Torque Enable is 1; when no instruction packet arrives for that long the motor stops at
+once (Profile Acceleration applied as 0) and the register reads -1; the goal values (Goal PWM, Goal
+Velocity, Goal Position) then refuse writes with a Data Range Error until 0 is written. The goal
+registers keep what they held: after the error is cleared the motor follows its old Goal Velocity
+again unless the host writes a new one. A latched hardware error keeps torque off (writing Torque
+Enable 1 is ignored) until a reboot. An ID(7) or Baud Rate(8) write (torque off) answers from the old
+ID at the old baud rate and takes effect after the status packet.
 """
 
 from __future__ import annotations
@@ -20,6 +30,7 @@ import math
 from dataclasses import dataclass, field
 
 from reachboom_gym.backends.dynamixel.control_table import (
+    BAUD_RATES,
     BUS_WATCHDOG_UNIT_S,
     CONTROL_TABLE_SIZE,
     EEPROM_END,
@@ -101,6 +112,10 @@ class Device:
     overload_timer: float = 0.0
     max_abs_goal_velocity: int = 0
     rejected_writes: int = 0
+    #: whether the motor is plugged into the bus (a disconnected one hears and answers nothing)
+    connected: bool = True
+    #: when this motor last heard an instruction packet (its Bus Watchdog counts from here), s
+    last_heard: float = -math.inf
     mem: bytearray = field(default_factory=lambda: bytearray(CONTROL_TABLE_SIZE))
 
     def __post_init__(self) -> None:
@@ -119,6 +134,11 @@ class Device:
         """Store a register value (no access checks: the firmware's own writes)."""
         addr, size = XL430_CONTROL_TABLE[name]
         self.mem[addr : addr + size] = to_unsigned(int(value), size).to_bytes(size, "little")
+
+    @property
+    def baudrate(self) -> int:
+        """The bus speed this motor listens at, bit/s (its Baud Rate(8) register)."""
+        return BAUD_RATES.get(self.get("Baud_Rate"), 0)
 
     @property
     def torque_on(self) -> bool:
@@ -212,10 +232,14 @@ class Device:
             return  # only a reboot re-enables torque after a shutdown
         if name == "Bus_Watchdog" and v == 0:
             self.watchdog_tripped = False
+        elif name == "Bus_Watchdog" and self.watchdog_tripped:
+            return  # only 0 clears the error; the register keeps reading -1
         if name == "Goal_Velocity":
             self.max_abs_goal_velocity = max(self.max_abs_goal_velocity, abs(v))
         if name == "Torque_Enable" and v == 1 and not self.torque_on:
             self.trajectory = self.velocity
+        if name == "ID":
+            self.id = v
         self.set(name, v)
 
     # ---- events --------------------------------------------------------------------------
@@ -249,8 +273,7 @@ class Device:
         if wd > 0 and self.torque_on and now - last_packet > wd * BUS_WATCHDOG_UNIT_S:
             self.watchdog_tripped = True
             self.set("Bus_Watchdog", -1)
-            self.set("Goal_Velocity", 0)
-            self.trajectory = 0.0
+            self.trajectory = 0.0  # stops at once; Goal Velocity keeps its value (read-only now)
             return True
         return False
 

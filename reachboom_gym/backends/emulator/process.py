@@ -33,6 +33,9 @@ class EmulatorProcess:
         plant_boom: the plant's true boom map, when it should differ from the config's: ``"lookup"``
             (the measured extending curve) or ``"hysteresis"`` (extending/retracting curves) -- a
             calibration gap between what the host assumes and what the boom does.
+        motors: per motor (joint order), register values to start from instead of the config's ID
+            and baud rate, e.g. :data:`~reachboom_gym.backends.emulator.bus.FACTORY_MOTORS` (three
+            motors fresh from the factory: all ID 1 at 57600 baud).
 
     Use as a context manager; :attr:`port` is the device path to give the backend.
     """
@@ -44,6 +47,7 @@ class EmulatorProcess:
         q0: ArrayLike | None = (0.0, 0.0, 0.15),
         model_timing: bool = False,
         plant_boom: str | None = None,
+        motors: list[dict[str, int]] | None = None,
     ) -> None:
         self.config = config or DynamixelConfig.prototype()
         parent, child = socket.socketpair()
@@ -61,7 +65,7 @@ class EmulatorProcess:
         child.close()
         self._conn = Connection(parent.detach())
         self._lock = threading.Lock()
-        self._conn.send((self.config, params, model_timing, q, plant_boom))
+        self._conn.send((self.config, params, model_timing, q, plant_boom, motors))
         if not self._conn.poll(30.0):
             self._proc.kill()
             raise RuntimeError("emulator did not start within 30 s")
@@ -83,6 +87,14 @@ class EmulatorProcess:
     def register(self, dxl_id: int, name: str) -> int:
         """Current value of a motor's control-table register (signed where signed)."""
         return int(self._call("get", dxl_id, name))
+
+    def motor_register(self, joint: int, name: str) -> int:
+        """A register of the motor of joint ``joint`` (0..2), whatever its ID."""
+        return int(self._call("get_motor", joint, name))
+
+    def connect(self, joints: list[int]) -> None:
+        """Plug only the motors of these joints (0..2) into the bus (the others are unplugged)."""
+        self._call("connect", list(joints))
 
     def set_register(self, dxl_id: int, name: str, value: int) -> None:
         """Backdoor write (no access checks), e.g. to prepare a motor's state."""

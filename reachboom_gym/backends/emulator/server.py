@@ -11,9 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 import errno
+import fcntl
 import heapq
 import os
 import select
+import struct
+import termios
 import time
 import tty
 from collections import deque
@@ -27,6 +30,32 @@ from reachboom_gym.backends.emulator.bus import EmulatedBus
 from reachboom_gym.backends.emulator.protocol import PacketParser
 
 PHYSICS_DT = 2e-3
+#: termios speed constants -> bit/s (the XL430's rates that have one); others are read with TCGETS2
+_TERMIOS_SPEEDS = {
+    getattr(termios, f"B{b}"): b
+    for b in (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
+    if hasattr(termios, f"B{b}")
+}
+_BOTHER = 0o010000
+_TCGETS2 = 0x802C542A  # Linux: struct termios2 (c_ispeed/c_ospeed hold the rate itself)
+
+
+def host_baudrate(fd: int) -> int | None:
+    """The bit rate the host set on the pty (its termios output speed), or None if unknown."""
+    try:
+        speed = termios.tcgetattr(fd)[5]
+    except termios.error:
+        return None
+    if speed in _TERMIOS_SPEEDS:
+        return _TERMIOS_SPEEDS[speed]
+    if speed == _BOTHER:  # a custom rate (e.g. 4.5 Mbit/s), set through termios2
+        try:
+            buf = fcntl.ioctl(fd, _TCGETS2, bytes(44))
+        except OSError:
+            return None
+        return int(struct.unpack("4I B 19B 2I", buf)[-1])
+    return None
+
 #: after a stall of the emulator process the physics catches up in at most this many steps
 MAX_CATCH_UP_STEPS = 4
 #: how many recent timing samples the server keeps
@@ -82,6 +111,8 @@ class PtyServer:
         self.timing = ServerTiming()
         self._t_phys = time.monotonic()
         self.bus.last_packet = self._t_phys
+        for dev in self.bus.motors:
+            dev.last_heard = self._t_phys
 
     def _vanish(self) -> None:
         if self.master >= 0:
@@ -109,8 +140,9 @@ class PtyServer:
         now = time.monotonic()
         packets = self._receive() if self.master >= 0 and self.master in ready else []
         self._step_physics(now, heard=bool(packets))
+        baud = host_baudrate(self.master) if packets else None
         for pkt in packets:
-            for t, b in self.bus.handle(pkt, now):
+            for t, b in self.bus.handle(pkt, now, baud):
                 heapq.heappush(self._out, (t, self._seq, b))
                 self._seq += 1
         if packets:
@@ -181,6 +213,8 @@ class PtyServer:
             "port": lambda: self.port,
             "get": lambda: bus.devices[args[0]].get(args[1]),
             "set": lambda: bus.devices[args[0]].set(args[1], args[2]),
+            "get_motor": lambda: bus.motors[args[0]].get(args[1]),
+            "connect": lambda: bus.connect(list(args[0])),
             "set_joints": lambda: bus.set_joint_state(np.asarray(args[0])),
             "joint_state": lambda: bus.joint_state().tolist(),
             "fault": lambda: bus.inject(args[0], now),
@@ -195,6 +229,8 @@ class PtyServer:
             raise ValueError(f"unknown emulator command {op!r}; accepted: {sorted(table)}")
         if op == "get":
             bus.devices[args[0]].refresh(now)
+        if op == "get_motor":
+            bus.motors[args[0]].refresh(now)
         return table[op]()
 
     def _clear_faults(self) -> None:
@@ -204,7 +240,7 @@ class PtyServer:
     def _stats(self) -> dict[str, Any]:
         s = dataclasses.asdict(self.bus.stats)
         s["devices"] = {
-            i: {
+            d.id: {
                 "torque_enable": d.get("Torque_Enable"),
                 "max_abs_goal_velocity": d.max_abs_goal_velocity,
                 "rejected_writes": d.rejected_writes,
@@ -212,7 +248,7 @@ class PtyServer:
                 "bus_watchdog": d.get("Bus_Watchdog"),
                 "velocity_ticks_s": d.velocity,
             }
-            for i, d in self.bus.devices.items()
+            for d in reversed(self.bus.motors)
         }
         s["port_open"] = self.master >= 0
         return s
@@ -256,12 +292,22 @@ def plant_calibrations(config: Any, plant_boom: str | None) -> Any:
 
 
 def run_server(
-    config: Any, params: Any, model_timing: bool, x0: Any, conn: Any, plant_boom: str | None = None
+    config: Any,
+    params: Any,
+    model_timing: bool,
+    x0: Any,
+    conn: Any,
+    plant_boom: str | None = None,
+    motors: list[dict[str, int]] | None = None,
 ) -> None:
     """Process entry point: build the bus, place the boom at ``x0`` (q (3,)), serve on a pty."""
     _raise_priority()
     bus = EmulatedBus(
-        config, params, model_timing=model_timing, plant_calibrations=plant_calibrations(config, plant_boom)
+        config,
+        params,
+        model_timing=model_timing,
+        plant_calibrations=plant_calibrations(config, plant_boom),
+        motors=motors,
     )
     if x0 is not None:
         bus.set_joint_state(np.asarray(x0, dtype=float)[:3])
@@ -277,13 +323,15 @@ def serve(
     q0: Any = (0.0, 0.0, 0.15),
     duration: float | None = None,
     on_ready: Callable[[str], None] | None = None,
+    motors: list[dict[str, int]] | None = None,
 ) -> dict[str, Any]:
     """Serve the emulator in this process (Ctrl-C or ``duration`` s ends it); returns the bus stats.
 
-    ``on_ready(port)`` is called once the pty exists (the scripts print the port there).
+    ``on_ready(port)`` is called once the pty exists (the scripts print the port there); ``motors``
+    as in :class:`EmulatedBus` (e.g. :data:`FACTORY_MOTORS`).
     """
     _raise_priority()
-    bus = EmulatedBus(config, params, model_timing=model_timing)
+    bus = EmulatedBus(config, params, model_timing=model_timing, motors=motors)
     if q0 is not None:
         bus.set_joint_state(np.asarray(q0, dtype=float)[:3])
     server = PtyServer(bus)
@@ -309,8 +357,8 @@ def _child_main(argv: list[str] | None = None) -> None:
 
     args = sys.argv[1:] if argv is None else argv
     conn = Connection(int(args[0]))
-    config, params, model_timing, x0, plant_boom = conn.recv()
-    run_server(config, params, model_timing, x0, conn, plant_boom)
+    config, params, model_timing, x0, plant_boom, motors = conn.recv()
+    run_server(config, params, model_timing, x0, conn, plant_boom, motors)
 
 
 if __name__ == "__main__":
