@@ -15,12 +15,17 @@ BUDGET = os.environ.get("REACHBOOM_BUDGET", "full")
 
 @pytest.fixture
 def hw_config() -> DynamixelConfig:
-    """The prototype config with a short USB latency term (the pty has none), homing allowed, the
-    50 Hz loop (the pty does not enforce the prototype's 57600 baud, which limits it to 20 Hz), and a
-    300 ms Bus Watchdog: the emulator shares a possibly busy CPU, whose scheduler stalls a real bus
-    would not see."""
+    """The prototype config on a 1 Mbaud bus (the prototype's 57600 baud carries 20 Hz at most 30 Hz),
+    with a short USB latency term (the pty has none), homing allowed, the 50 Hz loop, and a 300 ms
+    Bus Watchdog: the emulator shares a possibly busy CPU, whose scheduler stalls a real bus would not
+    see."""
     return DynamixelConfig.prototype(
-        homing="assume_home", latency_timer_ms=8.0, max_retries=5, rate_hz=50.0, bus_watchdog_s=0.3
+        homing="assume_home",
+        baudrate=1_000_000,
+        latency_timer_ms=8.0,
+        max_retries=5,
+        rate_hz=50.0,
+        bus_watchdog_s=0.3,
     )
 
 

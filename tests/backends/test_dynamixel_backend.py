@@ -120,7 +120,9 @@ def test_every_sample_is_logged(backend: DynamixelBackend) -> None:
     backend.close()
     rows = _log(backend.log_path)  # type: ignore[arg-type]
     assert list(rows[0]) == LOG_COLUMNS
-    assert len(rows) == backend.samples and sum(r["cycle"] != "-1" for r in rows) == 15
+    # every cycle, then close()'s own row saying what it did
+    assert len(rows) == backend.samples + 1 and sum(r["cycle"] != "-1" for r in rows) == 15
+    assert rows[-1]["event"] == "safe_stop: close(); Goal Velocity 0 and torque off on ids [1, 2, 3]"
     steps = [r for r in rows if r["cycle"] != "-1"]
     assert [int(r["cycle"]) for r in steps] == [0, 1, 2, 3, 4] * 3
     t = np.array([float(r["t"]) for r in steps])
@@ -253,15 +255,17 @@ def test_host_stall_trips_the_watchdog_and_recovers(
 
 
 def test_prototype_rate_fits_a_57600_baud_bus(tmp_path: Path) -> None:
-    """With serial transfer time modelled, the shipped 20 Hz loop keeps its schedule at 57600 baud and
-    a 50 Hz loop cannot (5 cycles x 18.9 ms + the health check exceed the 0.1 s step: cycles start
-    more than a period late)."""
+    """The bus budget: at 57600 baud the shipped 20 Hz loop opens and keeps its schedule with serial
+    transfer time modelled; 50 Hz is refused at open (5 x 18.9 ms + the 21.5 ms health check exceed
+    the 0.1 s step), naming the rate that fits and the baud that carries 50 Hz; at 1 Mbaud 50 Hz runs."""
     base = DynamixelConfig.prototype(
         homing="assume_home", latency_timer_ms=16.0, max_retries=5, bus_watchdog_s=0.3
     )  # the SDK's default 16 ms latency term: at 57600 baud a shorter one times replies out in flight
-    overruns, cycle = {}, []
-    for rate in (20.0, 50.0):
-        cfg = base.replace(rate_hz=rate)
+    with pytest.raises(ValueError, match=r"rate_hz = 50 needs 116 % .* rate_hz <= 30 .* 115200 baud"):
+        DynamixelBackend(base.replace(rate_hz=50.0), port="/dev/null-never-opened")
+    overruns, cycle = {}, {}
+    for baud, rate in ((57600, 20.0), (1_000_000, 50.0)):
+        cfg = base.replace(rate_hz=rate, baudrate=baud)
         # Known open bug (issue 8 note): now and then, with transfer time modelled, a health read sees
         # the motors as rebooted or torque-off mid-run and the backend stops safely. That is not what
         # this test measures, so a run that ends in such a safe stop is repeated (at most 3 per rate).
@@ -272,21 +276,22 @@ def test_prototype_rate_fits_a_57600_baud_bus(tmp_path: Path) -> None:
                         cfg, port=emu.port, log_path=tmp_path / f"l{rate}_{attempt}.csv"
                     ) as be:
                         be.reset(X_START)
-                        overruns[rate] = 0
+                        overruns[baud] = 0
                         run_cycles = []
                         for _ in range(8):
                             _, info = be.step(np.array([0.0, 0.0, 0.2]))
-                            overruns[rate] += info["timing"]["overruns"]
+                            overruns[baud] += info["timing"]["overruns"]
                             run_cycles.append(info["timing"]["read_latency_mean_s"])
-                cycle += run_cycles
+                cycle[baud] = float(np.median(run_cycles))
                 break
             except HardwareError as e:
                 if not any(k in str(e) for k in ("rebooted", "torque went off", "hardware error")):
                     raise
                 if attempt == 2:
                     raise
-    assert 0.012 < float(np.median(cycle)) < 0.04  # 63 reply + 17 request bytes at 57600 baud
-    assert overruns[20.0] <= 2 and overruns[50.0] >= 6  # 50 Hz: about one per step; 20 Hz: CPU noise only
+    assert 0.012 < cycle[57600] < 0.04  # 63 reply + 17 request bytes at 57600 baud
+    assert cycle[1_000_000] < 0.01
+    assert overruns[57600] <= 2 and overruns[1_000_000] <= 4  # CPU noise only
 
 
 def test_reversed_motor_direction(hw_config: DynamixelConfig, tmp_path: Path) -> None:
@@ -423,3 +428,70 @@ def test_deadline_floor_measures_the_bare_wait() -> None:
     assert time.perf_counter() - t0 >= 0.1  # 20 periods of 5 ms were waited out
     assert set(f) == {"jitter_p50_s", "jitter_p99_s", "jitter_max_s", "late_2ms_frac"}
     assert 0.0 <= f["jitter_p50_s"] <= f["jitter_p99_s"] <= f["jitter_max_s"] and 0 <= f["late_2ms_frac"] <= 1
+
+
+def test_trials_after_pauses_longer_than_the_watchdog(
+    backend: DynamixelBackend, emulator: EmulatorProcess
+) -> None:
+    """Issue 18: trial after trial with pauses between them longer than the Bus Watchdog period (the
+    motors' watchdogs trip and refuse Goal Velocity): every reset clears and re-arms it, and says so."""
+    targets = [X_START, np.array([0.2, -0.1, 0.3, 0, 0, 0]), X_START, np.array([-0.1, 0.1, 0.25, 0, 0, 0])]
+    for k, x0 in enumerate(targets):
+        x = backend.reset(x0)
+        assert np.allclose(x[:3], x0[:3], atol=0.012), (k, x)
+        assert backend.reset_info["duration_s"] < 15.0
+        if k > 0:
+            assert backend.reset_info["events"] == ["watchdog"]
+        for _ in range(3):
+            _, info = backend.step(np.array([0.05, 0.0, 0.2]))
+        assert info["events"] == [] or info["events"] == ["reset:watchdog"]
+        time.sleep(0.45 + 0.25 * k)  # idle: 0.45 .. 1.2 s, each longer than the 0.3 s watchdog
+        assert [emulator.register(i, "Bus_Watchdog") for i in (1, 2, 3)] == [-1, -1, -1]
+        assert abs(emulator.joint_state()[5]) < 1e-3  # the motors stopped themselves
+    _, info = backend.step(np.zeros(3))  # and a step after a pause recovers the same way
+    assert info["events"] == ["watchdog"] and backend.watchdog_recoveries == len(targets)
+    assert [emulator.register(i, "Bus_Watchdog") for i in (1, 2, 3)] == [15, 15, 15]
+    rows = _log(backend.log_path)  # type: ignore[arg-type]
+    assert sum(r["event"].startswith("watchdog_tripped") for r in rows) == len(targets)
+
+
+def test_a_script_that_stops_stepping_is_stopped_by_the_watchdog(
+    backend: DynamixelBackend, emulator: EmulatorProcess
+) -> None:
+    """No close(), no more steps: the last Goal Velocity holds until the Bus Watchdog fires (torque stays
+    on); the boom travels at most about one watchdog period at its last speed."""
+    backend.reset(X_START)
+    for _ in range(4):
+        x, _ = backend.step(np.array([0.0, 0.0, 0.4]))
+    v = emulator.joint_state()[5]
+    d_last = emulator.joint_state()[2]
+    assert v > 0.1
+    time.sleep(3 * 0.3)
+    assert [emulator.register(i, "Bus_Watchdog") for i in (1, 2, 3)] == [-1, -1, -1]
+    assert emulator.torque_enabled() == [1, 1, 1]
+    assert abs(emulator.joint_state()[5]) < 1e-3
+    travelled = emulator.joint_state()[2] - d_last
+    assert 0.0 < travelled < v * (0.3 + 0.1)  # the watchdog period plus the emulator's stall allowance
+
+
+def test_port_and_baud_errors_name_the_fix(
+    emulator: EmulatorProcess, hw_config: DynamixelConfig, tmp_path: Path
+) -> None:
+    with pytest.raises(HardwareError, match=r"cannot open serial port '/dev/ttyUSB9'.*--port"):
+        DynamixelBackend(hw_config, port="/dev/ttyUSB9")
+    # the emulator's motors are at 1 Mbaud; a config at 57600 (20 Hz fits) finds them there
+    with pytest.raises(
+        HardwareError,
+        match=r"motor 1 \(theta1\) does not answer at 57600 baud.*ids \[1, 2, 3\] at 1000000 baud: "
+        r"set \[bus\] baudrate = 1000000",
+    ):
+        DynamixelBackend(hw_config.replace(baudrate=57600, rate_hz=20.0), port=emulator.port)
+
+
+def test_unhomed_boom_message_names_the_flag(
+    emulator: EmulatorProcess, hw_config: DynamixelConfig, tmp_path: Path
+) -> None:
+    with pytest.raises(HardwareError, match=r"has restarted since it was homed.*0.15 m.*--home"):
+        DynamixelBackend(hw_config.replace(homing="refuse"), port=emulator.port, log_path=tmp_path / "l.csv")
+    rows = _log(tmp_path / "l.csv")
+    assert rows[-1]["event"].startswith("safe_stop: setup failed") and "torque off on ids [1, 2, 3]" in rows[-1]["event"]

@@ -114,7 +114,7 @@ def test_profile_acceleration_ramps_velocity(bus: MotorBus, emulator: EmulatorPr
 def test_present_load_shows_gravity(hw_config: DynamixelConfig) -> None:
     q = np.array([0.0, 0.6, 0.8])  # boom tilted: theta2 must hold the gravity moment
     with EmulatorProcess(hw_config, q0=q) as emu:
-        b = MotorBus(emu.port, 57600, hw_config.ids, 50.0)  # no retries: see the bus fixture
+        b = MotorBus(emu.port, hw_config.baudrate, hw_config.ids, 50.0)  # no retries: see the bus fixture
         b.open()
         for i in (1, 2, 3):
             b.write("Operating_Mode", i, 1)

@@ -12,9 +12,15 @@ does not drift by the 0.229 rpm resolution.
 Safety, by structure:
 
 * ``close()`` (context manager, ``finally``) sets Goal Velocity 0, torque off, closes the port and
-  flushes the CSV log; any exception (including ``KeyboardInterrupt``) inside ``reset``/``step``
-  first does the same safe stop, then propagates.
-* The Bus Watchdog is armed (``config.bus_watchdog_s``): if the host stalls the motors stop.
+  writes a ``safe_stop: close()`` log row before closing the CSV log; any exception (including
+  ``KeyboardInterrupt``) inside ``reset``/``step`` first does the same safe stop, then propagates.
+  The row says which motors acknowledged the torque-off: when the port is lost none can, and the
+  motors are stopped by their Bus Watchdog (torque stays on, holding position).
+* The Bus Watchdog is armed (``config.bus_watchdog_s``): if the host stalls, dies, or a script stops
+  stepping without ``close()``, the motors stop themselves one watchdog period after the last packet.
+  A tripped watchdog refuses Goal Velocity writes; ``reset`` and ``step`` notice a silence longer than
+  the watchdog allows (and every health check reads the register), clear it (write 0), zero Goal
+  Velocity, re-arm it and carry on from rest (``info["events"]``: ``watchdog``).
 * A failed read/write is retried within the cycle; ``config.max_retries`` consecutive failures end
   in a safe stop with :class:`HardwareError` naming the motor and the failure.
 * Hardware Error Status is checked on every reply's Alert bit and decoded into names; a latched
@@ -37,8 +43,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from reachboom_gym.backends.base import Backend, FloatArray
+from reachboom_gym.backends.dynamixel import budget as bus_budget
 from reachboom_gym.backends.dynamixel.bus import ALERT_BIT, BusError, MotorBus
 from reachboom_gym.backends.dynamixel.config import DynamixelConfig
+from reachboom_gym.backends.dynamixel.scan import scan_baud_rates
 from reachboom_gym.backends.dynamixel.control_table import (
     OPERATING_MODES,
     TICKS_PER_TURN,
@@ -55,7 +63,9 @@ T = TypeVar("T")
 STATE_REGISTERS = ("Present_Load", "Present_Velocity", "Present_Position")
 #: the health check (torque, LED/homed, hardware error, watchdog: 2 sync reads) runs after a step at
 #: most this often; hardware errors are also seen on every state read's Alert bit
-HEALTH_PERIOD_S = 0.1
+HEALTH_PERIOD_S = bus_budget.HEALTH_PERIOD_S
+#: a silence longer than this share of the Bus Watchdog period makes the next cycle check it first
+STALL_SHARE = 0.8
 HEALTH_REGISTERS = ("Torque_Enable", "LED", "Hardware_Error_Status")
 #: ticks/s per velocity unit
 _TICKS_S_PER_UNIT = RAD_S_PER_VELOCITY_UNIT / RAD_PER_TICK
@@ -115,6 +125,8 @@ class DynamixelBackend(Backend):
             raise ValueError(
                 f"dt must be a positive multiple of the loop period 1/{cfg.rate_hz:g} s, got {dt!r}"
             )
+        #: the loop's wire time at the configured baud (ValueError if the bus cannot carry rate_hz)
+        self.budget = bus_budget.check_bus_budget(cfg.rate_hz, cfg.baudrate, dt, 3, cfg.return_delay_us)
         self.config = cfg
         self.dt = float(dt)
         self.model = "accel"
@@ -144,7 +156,11 @@ class DynamixelBackend(Backend):
         self._t_cycle = self._t0
         self._closed = False
         self.last_error: str | None = None
+        #: tripped Bus Watchdogs cleared and re-armed so far (in resets and steps)
         self.watchdog_recoveries = 0
+        #: what the last reset did: ``events`` (e.g. ``watchdog``), ``duration_s``, ``cycles``
+        self.reset_info: dict[str, Any] = {}
+        self._pending_events: list[str] = []
         self._last_io = time.perf_counter()
         self._last_health = -np.inf
         self.hardware_errors: dict[str, list[str]] = {}
@@ -162,17 +178,47 @@ class DynamixelBackend(Backend):
                 self._log_file = open(self.log_path, "w", newline="")  # noqa: SIM115 - closed in close()
                 self._log = csv.writer(self._log_file)
                 self._log.writerow(LOG_COLUMNS)
-            self.bus.open()
+            self._open_bus()
             self._setup()
         except BaseException as e:
             self._safe_stop(f"setup failed: {e}")
             raise
 
     # ---- setup ---------------------------------------------------------------------------
+    def _open_bus(self) -> None:
+        try:
+            self.bus.open()
+        except BusError as e:
+            raise HardwareError(
+                f"{e}; check the adapter is plugged in and pass its device with --port (ls /dev/ttyUSB* "
+                "/dev/serial/by-id/*), or [bus] port in the config"
+            ) from None
+
+    def _no_reply(self, dxl_id: int, name: str, err: BusError) -> HardwareError:
+        """Why motor ``dxl_id`` does not answer: it answers at another baud rate, or nothing does."""
+        found = scan_baud_rates(self.bus, self.config.ids, skip=self.config.baudrate)
+        here = f"motor {dxl_id} ({name}) does not answer at {self.config.baudrate} baud on {self.config.port}"
+        if found:
+            where = "; ".join(f"ids {ids} at {b} baud" for b, ids in found.items())
+            best = max(found, key=lambda b: len(found[b]))
+            return HardwareError(
+                f"{here}, but {where}: set [bus] baudrate = {best} in the config (or switch the motors "
+                "with scripts/setup_motors.py)"
+            )
+        return HardwareError(
+            f"{here} ({err}), nor at any other baud rate: check the motors' 12 V supply and the bus cable, "
+            "and their IDs with: python scripts/setup_motors.py --port PORT scan"
+        )
+
     def _setup(self) -> None:
         cfg, bus = self.config, _RetryingBus(self.bus, self.config.max_retries)
         for j in cfg.joints:
-            model = bus.ping(j.id)
+            try:
+                model = bus.ping(j.id)
+            except BusError as e:
+                if e.kind not in ("timeout", "corrupt"):
+                    raise
+                raise self._no_reply(j.id, j.name, e) from None
             if model != cfg.model_number:
                 raise HardwareError(
                     f"motor {j.id} ({j.name}) has model number {model}, "
@@ -189,8 +235,9 @@ class DynamixelBackend(Backend):
         homed = bus.read("LED", boom.id) == 1
         if not homed and cfg.homing == "refuse":
             raise HardwareError(
-                f"the boom motor (id {boom.id}) has restarted since it was homed: its multi-turn position is "
-                "unknown. Retract the boom to its home length and run with homing = 'assume_home'."
+                f"the boom motor (id {boom.id}) has restarted since it was homed (power-up or reboot): its "
+                f"multi-turn position is unknown. Retract the boom to its home length ({cfg.home_length:g} m) "
+                "and run again with --home (scripts) or homing = 'assume_home' (config)"
             )
         for j in cfg.joints:
             bus.write("Return_Delay_Time", j.id, cfg.return_delay_us // 2)
@@ -339,20 +386,32 @@ class DynamixelBackend(Backend):
         hw = {k: v for k, v in self._hw_status.items() if v}
         if hw:
             raise HardwareError(f"hardware error on {hw}")
-        if wd is not None and any(wd.values[i]["Bus_Watchdog"] == -1 for i in self._ids):
-            self._rearm_watchdog()
+        tripped = [i for i in self._ids if wd is not None and wd.values[i]["Bus_Watchdog"] == -1]
+        if tripped:
+            self._rearm_watchdog(tripped)
             return ["watchdog"]
         return []
 
-    def _rearm_watchdog(self) -> None:
-        """Clear a tripped Bus Watchdog and re-arm it; the motion restarts from rest (logged)."""
-        self._log_event("watchdog_tripped: cleared and re-armed, velocity reference reset to 0")
-        for i in self._ids:
-            self.bus.write("Bus_Watchdog", i, 0)
-            self.bus.write("Bus_Watchdog", i, self.config.bus_watchdog_units)
+    def _rearm_watchdog(self, tripped: list[int]) -> None:
+        """Clear a tripped Bus Watchdog and re-arm it; the motion restarts from rest (logged).
+
+        Per motor: Bus Watchdog 0 (clears the error; goal values writable again), Goal Velocity 0 (the
+        register may still hold the command from before the trip), Profile Acceleration again (the
+        stop applied it as 0), then the watchdog period.
+        """
+        self._log_event(
+            f"watchdog_tripped on ids {tripped}: cleared and re-armed, velocity reference reset to 0"
+        )
+        bus = _RetryingBus(self.bus, self.config.max_retries)
+        for j in self.config.joints:
+            bus.write("Bus_Watchdog", j.id, 0)
+            bus.write("Goal_Velocity", j.id, 0)
+            bus.write("Profile_Acceleration", j.id, j.profile_acceleration_units())
+            bus.write("Bus_Watchdog", j.id, self.config.bus_watchdog_units)
         self._v_cmd = np.zeros(3)
         self._residual = np.zeros(3)
         self.watchdog_recoveries += 1
+        self._last_io = time.perf_counter()
 
     def _after_stall(self) -> list[str]:
         """The host was silent longer than the watchdog allows: check and re-arm before commanding."""
@@ -362,10 +421,17 @@ class DynamixelBackend(Backend):
             if e.kind == "port":
                 raise HardwareError(f"serial port lost: {e}") from None
             return []
-        if any(wd.values[i]["Bus_Watchdog"] == -1 for i in self._ids):
-            self._rearm_watchdog()
+        tripped = [i for i in self._ids if wd.values[i]["Bus_Watchdog"] == -1]
+        if tripped:
+            self._rearm_watchdog(tripped)
             return ["watchdog"]
+        self._last_io = time.perf_counter()
         return []
+
+    def _stalled(self) -> bool:
+        """Whether the bus has been silent long enough that the motors' watchdog may have tripped."""
+        wd_s = self.config.bus_watchdog_s
+        return bool(wd_s) and time.perf_counter() - self._last_io > STALL_SHARE * wd_s
 
     # ---- commands ------------------------------------------------------------------------
     def _to_units(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -484,10 +550,21 @@ class DynamixelBackend(Backend):
         return self._x.copy()
 
     def _move_to(self, q0: np.ndarray) -> None:
-        self._deadline = time.perf_counter()
+        """Drive to joint positions ``q0`` (3,) at ``reset_speed``, recovering a tripped watchdog.
+
+        A pause since the last command longer than the Bus Watchdog period (between trials, say) has
+        tripped the motors' watchdog: it is cleared and re-armed before the first command, and the
+        health check (watchdog included) runs every ``HEALTH_PERIOD_S`` during the move.
+        """
+        t_start = time.perf_counter()
+        events: list[str] = []
+        self._deadline = t_start
+        if self._stalled():
+            events += self._after_stall()
         self._read_state()
         t_end = time.perf_counter() + self.reset_timeout
         settled = 0
+        cycles = 0
         gain = 1.5
         while True:
             err = q0 - self._x[:3]
@@ -503,12 +580,25 @@ class DynamixelBackend(Backend):
                 raise HardwareError(
                     f"reset did not reach {q0} within {self.reset_timeout} s (at {self._x[:3]})"
                 )
+            if self._stalled():
+                events += self._after_stall()
+            if time.perf_counter() - self._last_health >= HEALTH_PERIOD_S:
+                self._last_health = time.perf_counter()
+                events += self._check_health()
             v = np.clip(gain * err, -self.reset_speed, self.reset_speed)
             self._cycle(v, np.zeros(3), -1, "reset")
+            cycles += 1
         self._cycle(np.zeros(3), np.zeros(3), -1, "reset_done")
         self._v_cmd = np.zeros(3)
         self._residual = np.zeros(3)
         self._flush()
+        self.reset_info = {
+            "events": events,
+            "duration_s": time.perf_counter() - t_start,
+            "cycles": cycles + 1,
+            "watchdog_recoveries": self.watchdog_recoveries,
+        }
+        self._pending_events = [f"reset:{e}" for e in events]
 
     def step(self, u: FloatArray) -> tuple[FloatArray, dict[str, Any]]:
         """Apply joint accelerations ``u`` (3,) [rad/s^2, rad/s^2, m/s^2] for ``dt``; measure.
@@ -519,7 +609,8 @@ class DynamixelBackend(Backend):
             ``restarts``: cycles later than ``config.max_lag_s``, after which the schedule restarted),
             ``loads`` (3,) (fraction of stall torque),
             ``commanded_velocity`` (3,), ``retries``, ``events`` (e.g. ``watchdog``: a tripped Bus
-            Watchdog was cleared and the motion restarted from rest), ``samples``.
+            Watchdog was cleared and the motion restarted from rest; ``reset:watchdog``: the reset
+            before this step did so), ``watchdog_recoveries`` (so far), ``samples``.
 
         Raises:
             ValueError: u is not a finite (3,) array (nothing is sent).
@@ -539,16 +630,19 @@ class DynamixelBackend(Backend):
 
     def _step(self, u: np.ndarray) -> tuple[FloatArray, dict[str, Any]]:
         self._step_count += 1
-        events: list[str] = []
-        wd_s = self.config.bus_watchdog_s
-        if wd_s and time.perf_counter() - self._last_io > 0.8 * wd_s:
-            events += self._after_stall()
+        events, self._pending_events = self._pending_events, []
         v0 = self._x[3:].copy() if self.config.integrate_from == "measured" else self._v_cmd.copy()
         stats = []
+        c0 = 0  # the cycle the integration starts from (after a watchdog recovery: from rest, there)
         for c in range(self.cycles):
-            v = v0 + u * (c + 0.5) * self.period
+            if self._stalled():  # the caller (or a stall) left the bus silent: the watchdog may have tripped
+                tripped = self._after_stall()
+                if tripped:
+                    events += [e for e in tripped if e not in events]
+                    v0, c0 = np.zeros(3), c
+            v = v0 + u * (c - c0 + 0.5) * self.period
             stats.append(self._cycle(v, u, c))
-        self._v_cmd = v0 + u * self.dt
+        self._v_cmd = v0 + u * (self.cycles - c0) * self.period
         if self.config.integrate_from != "reference":
             self._v_cmd = np.clip(self._v_cmd, -self._vlim, self._vlim)
         now = time.perf_counter()
@@ -576,6 +670,7 @@ class DynamixelBackend(Backend):
             "retries": int(sum(s["retries"] for s in stats)),
             "hardware_error": dict(self._hw_status),
             "events": events,
+            "watchdog_recoveries": self.watchdog_recoveries,
             "samples": self.samples,
         }
         return self._x.copy(), info
@@ -596,15 +691,11 @@ class DynamixelBackend(Backend):
             self._log.writerow([f"{t:.6f}", "", self._step_count, -1, *blank, text])
 
     def _safe_stop(self, reason: str) -> None:
-        """Best-effort: stop, torque off, close port, flush and close the log. Never raises."""
+        """Best-effort: stop, torque off, close port, log it, close the log. Never raises."""
         if self._closed:
             return
         self.last_error = reason
-        try:
-            self._log_event(f"safe_stop: {reason}")
-        except Exception:  # noqa: BLE001
-            pass
-        self._shutdown()
+        self._shutdown(reason)
 
     def _enter_realtime(self) -> None:
         """Run this process at ``config.realtime_priority`` (SCHED_FIFO) while the backend is open."""
@@ -629,22 +720,46 @@ class DynamixelBackend(Backend):
                 pass
             self._saved_sched = None
 
-    def _shutdown(self) -> None:
+    def _stop_motors(self) -> list[int]:
+        """Goal Velocity 0 and torque off on every motor (5 tries each); the IDs that acknowledged both."""
+        done = []
+        for i in self._ids:
+            acked = 0
+            for name, value in (("Goal_Velocity", 0), ("Torque_Enable", 0)):
+                for attempt in range(5):
+                    self.bus.recover()
+                    try:
+                        self.bus.write(name, i, value)
+                        acked += 1
+                        break
+                    except BusError as e:
+                        if e.kind == "port":
+                            break
+                        time.sleep(0.002 * (attempt + 1))  # let a late reply drain
+                    except Exception:  # noqa: BLE001
+                        break
+            if acked == 2:
+                done.append(i)
+        return done
+
+    def _shutdown(self, reason: str) -> None:
+        """Stop the motors, close the port, write the ``safe_stop`` log row, close the log."""
+        done: list[int] = []
         if self.bus.is_open:
-            for i in self._ids:
-                for name, value in (("Goal_Velocity", 0), ("Torque_Enable", 0)):
-                    for attempt in range(5):
-                        self.bus.recover()
-                        try:
-                            self.bus.write(name, i, value)
-                            break
-                        except BusError as e:
-                            if e.kind == "port":
-                                break
-                            time.sleep(0.002 * (attempt + 1))  # let a late reply drain
-                        except Exception:  # noqa: BLE001
-                            break
+            done = self._stop_motors()
             self.bus.close()
+        missing = [i for i in self._ids if i not in done]
+        if not missing:
+            outcome = f"Goal Velocity 0 and torque off on ids {done}"
+        else:
+            outcome = (
+                f"torque-off not acknowledged by ids {missing} (port lost?): their Bus Watchdog "
+                f"({self.config.bus_watchdog_s:g} s) stops them, torque stays on"
+            )
+        try:
+            self._log_event(f"safe_stop: {reason}; {outcome}")
+        except Exception:  # noqa: BLE001
+            pass
         if self._log_file is not None:
             try:
                 self._log_file.flush()
@@ -657,9 +772,9 @@ class DynamixelBackend(Backend):
         self._closed = True
 
     def close(self) -> None:
-        """Goal velocity 0, torque off, port closed, log flushed and closed. Idempotent."""
+        """Goal velocity 0, torque off, port closed, a ``safe_stop: close()`` log row, log closed. Idempotent."""
         if not self._closed:
-            self._shutdown()
+            self._shutdown("close()")
 
     def __del__(self) -> None:
         try:

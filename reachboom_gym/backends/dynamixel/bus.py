@@ -121,6 +121,22 @@ class MotorBus:
             raise BusError(f"cannot open serial port {self.port.port_name!r} at {self.baudrate} baud", "port")
         self.is_open = True
 
+    def set_baudrate(self, baudrate: int) -> None:
+        """Switch the open port to ``baudrate`` bit/s (``BusError(kind='port')`` if the SDK refuses it)."""
+        ok = self._guard(self.port.setBaudRate, int(baudrate))
+        if not ok:
+            raise BusError(f"the dynamixel-sdk cannot open {self.port.port_name!r} at {baudrate} baud", "port")
+        self.baudrate = int(baudrate)
+
+    def broadcast_ping(self) -> dict[int, tuple[int, int]]:
+        """PING to every ID at once: {id: (model number, firmware version)} of the motors that answered.
+
+        Waits the SDK's full broadcast window (~14 bytes x 252 IDs of wire time + 0.77 s). Replies
+        that collide (two motors with one ID) are dropped as corrupt.
+        """
+        data, _ = self._guard(self.packet.broadcastPing, self.port)
+        return {int(i): (int(v[0]), int(v[1])) for i, v in data.items()}
+
     def close(self) -> None:
         """Close the port (idempotent; never raises)."""
         if self.is_open:
