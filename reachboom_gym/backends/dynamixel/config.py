@@ -238,9 +238,14 @@ class DynamixelConfig:
             data = tomllib.loads(path.read_text())
         except FileNotFoundError:
             raise ValueError(f"config file {str(path)!r} not found") from None
+        except (IsADirectoryError, PermissionError, UnicodeDecodeError) as e:
+            raise ValueError(f"config file {str(path)!r} cannot be read: {e}") from None
         except tomllib.TOMLDecodeError as e:
             raise ValueError(f"{path}: invalid TOML: {e}") from None
-        return cls.from_dict(data, base_dir=path.parent, **overrides)
+        try:
+            return cls.from_dict(data, base_dir=path.parent, **overrides)
+        except ValueError as e:
+            raise ValueError(f"{path}: {e}") from None
 
     @classmethod
     def prototype(cls, **overrides: Any) -> DynamixelConfig:
@@ -276,24 +281,29 @@ class DynamixelConfig:
         missing = [n for n in JOINT_NAMES if n not in joints_d]
         if missing:
             raise ValueError(f"[joints] is missing {missing}")
+        for n in JOINT_NAMES:
+            _no_unknown(joints_d[n], set(joints_d[n]), f"[joints.{n}]")  # each must be a table
         boom = joints_d["d3"]
         kwargs: dict[str, Any] = {
-            "port": bus.get("port", "/dev/ttyUSB0"),
-            "baudrate": int(bus.get("baudrate", 57600)),
-            "latency_timer_ms": float(bus.get("latency_timer_ms", 16.0)),
-            "max_retries": int(bus.get("max_retries", 3)),
-            "bus_watchdog_s": float(bus.get("bus_watchdog_ms", 100)) / 1000.0,
-            "return_delay_us": int(bus.get("return_delay_us", 0)),
-            "model_number": int(bus.get("model_number", XL430_W250_MODEL_NUMBER)),
-            "protocol": float(bus.get("protocol", 2.0)),
-            "rate_hz": float(loop.get("rate_hz", 50.0)),
-            "integrate_from": str(loop.get("integrate_from", "command")),
-            "max_lag_s": float(loop.get("max_lag_ms", 100.0)) / 1000.0,
-            "realtime_priority": int(loop.get("realtime_priority", 0)),
-            "homing": str(boom.pop("homing", "refuse")),
-            "home_length": float(boom.pop("home_length", 0.2)),
-            "joints": tuple(_joint_from_dict(n, joints_d[n], base_dir) for n in JOINT_NAMES),
+            "port": _get(bus, "port", str, "/dev/ttyUSB0", "[bus]"),
+            "baudrate": _get(bus, "baudrate", int, 57600, "[bus]"),
+            "latency_timer_ms": _get(bus, "latency_timer_ms", float, 16.0, "[bus]"),
+            "max_retries": _get(bus, "max_retries", int, 3, "[bus]"),
+            "bus_watchdog_s": _get(bus, "bus_watchdog_ms", float, 100.0, "[bus]") / 1000.0,
+            "return_delay_us": _get(bus, "return_delay_us", int, 0, "[bus]"),
+            "model_number": _get(bus, "model_number", int, XL430_W250_MODEL_NUMBER, "[bus]"),
+            "protocol": _get(bus, "protocol", float, 2.0, "[bus]"),
+            "rate_hz": _get(loop, "rate_hz", float, 50.0, "[loop]"),
+            "integrate_from": _get(loop, "integrate_from", str, "command", "[loop]"),
+            "max_lag_s": _get(loop, "max_lag_ms", float, 100.0, "[loop]") / 1000.0,
+            "realtime_priority": _get(loop, "realtime_priority", int, 0, "[loop]"),
+            "homing": _get(boom, "homing", str, "refuse", "[joints.d3]"),
+            "home_length": _get(boom, "home_length", float, 0.2, "[joints.d3]"),
+            "joints": (),
         }
+        boom.pop("homing", None)
+        boom.pop("home_length", None)
+        kwargs["joints"] = tuple(_joint_from_dict(n, joints_d[n], base_dir) for n in JOINT_NAMES)
         unknown = set(overrides) - set(kwargs)
         if unknown:
             raise ValueError(f"unknown config overrides {sorted(unknown)}; accepted: {sorted(kwargs)}")
@@ -312,6 +322,30 @@ _COMMON_KEYS = {
 }
 
 
+_TYPE_NAMES = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
+
+
+def _get(table: dict[str, Any], key: str, kind: type, default: Any, where: str) -> Any:
+    """``table[key]`` (or ``default``) as ``kind``; ``ValueError`` naming the key and the type expected.
+
+    Integers are accepted for floats; floats with a fractional part and booleans are not integers.
+    """
+    if key not in table:
+        return default
+    v = table[key]
+    ok = (
+        (kind is int and isinstance(v, int) and not isinstance(v, bool))
+        or (kind is float and isinstance(v, (int, float)) and not isinstance(v, bool))
+        or (kind is str and isinstance(v, str))
+        or (kind is bool and isinstance(v, bool))
+    )
+    if kind is int and isinstance(v, float) and v.is_integer():
+        v, ok = int(v), True
+    if not ok:
+        raise ValueError(f"{where} {key} must be {_TYPE_NAMES[kind]}, got {v!r}")
+    return kind(v)
+
+
 def _no_unknown(d: Any, allowed: set[str], where: str) -> None:
     if not isinstance(d, dict):
         raise ValueError(f"{where} must be a table, got {d!r}")
@@ -328,32 +362,37 @@ def _resolve(p: str, base_dir: Path | None) -> Path:
 
 
 def _boom_calibration(d: dict[str, Any], base_dir: Path | None) -> JointCalibration:
-    kind = d.pop("calibration", "linear")
-    direction = int(d.pop("direction", 1))
+    w = "[joints.d3]"
+    kind = _get(d, "calibration", str, "linear", w)
+    direction = _get(d, "direction", int, 1, w)
+    d.pop("calibration", None)
+    d.pop("direction", None)
     if kind == "linear":
         _no_unknown(
             d, _COMMON_KEYS | {"ref_ticks", "ref_length", "length_per_tick", "length_per_turn"}, "[joints.d3]"
         )
         if "length_per_tick" in d and "length_per_turn" in d:
             raise ValueError("[joints.d3]: give length_per_tick or length_per_turn, not both")
-        lpt = float(d.pop("length_per_tick", 0.0)) or float(d.pop("length_per_turn", 4.12e-5 * 4096)) / 4096
-        d.pop("length_per_turn", None)
+        lpt = _get(d, "length_per_tick", float, 0.0, w) or _get(d, "length_per_turn", float, 4.12e-5 * 4096, w) / 4096
         return LinearBoomCalibration(
-            float(d.pop("ref_ticks", 300.0)), float(d.pop("ref_length", 0.2)), lpt, direction
+            _get(d, "ref_ticks", float, 300.0, w), _get(d, "ref_length", float, 0.2, w), lpt, direction
         )
     if direction != 1:
         raise ValueError("[joints.d3]: table calibrations take ticks increasing with length (direction = 1)")
-    unit = float(d.pop("length_unit", 0.01))
+    unit = _get(d, "length_unit", float, 0.01, w)
+    d.pop("length_unit", None)
     if kind == "lookup":
         _no_unknown(d, _COMMON_KEYS | {"table", "extrapolate"}, "[joints.d3]")
         return LookupBoomCalibration.from_csv(
-            _resolve(str(d.pop("table", "extending.csv")), base_dir), unit, bool(d.pop("extrapolate", True))
+            _resolve(_get(d, "table", str, "extending.csv", w), base_dir),
+            unit,
+            _get(d, "extrapolate", bool, True, w),
         )
     if kind == "hysteresis":
         _no_unknown(d, _COMMON_KEYS | {"extend_table", "retract_table"}, "[joints.d3]")
         return HysteresisBoomCalibration.from_csv(
-            _resolve(str(d.pop("extend_table", "extending.csv")), base_dir),
-            _resolve(str(d.pop("retract_table", "retracting.csv")), base_dir),
+            _resolve(_get(d, "extend_table", str, "extending.csv", w), base_dir),
+            _resolve(_get(d, "retract_table", str, "retracting.csv", w), base_dir),
             unit,
         )
     raise ValueError(
@@ -363,29 +402,30 @@ def _boom_calibration(d: dict[str, Any], base_dir: Path | None) -> JointCalibrat
 
 def _joint_from_dict(name: str, d: dict[str, Any], base_dir: Path | None) -> JointConfig:
     d = dict(d)
+    w = f"[joints.{name}]"
     if "id" not in d:
-        raise ValueError(f"[joints.{name}] needs an id")
+        raise ValueError(f"{w} needs an id")
     common = {k: d[k] for k in _COMMON_KEYS if k in d}
     if name == "d3":
         cal = _boom_calibration(d, base_dir)
         defaults = (0.17, 0.5, 0.05, 2.0)
     else:
-        _no_unknown(d, _COMMON_KEYS | {"zero_ticks", "gear_ratio"}, f"[joints.{name}]")
+        _no_unknown(d, _COMMON_KEYS | {"zero_ticks", "gear_ratio"}, w)
         if "zero_ticks" not in d:
-            raise ValueError(f"[joints.{name}] needs zero_ticks")
+            raise ValueError(f"{w} needs zero_ticks")
         cal = RevoluteCalibration(
-            float(d["zero_ticks"]), int(d.get("direction", 1)), float(d.get("gear_ratio", 1.0))
+            _get(d, "zero_ticks", float, 0.0, w), _get(d, "direction", int, 1, w), _get(d, "gear_ratio", float, 1.0, w)
         )
         defaults = (1.0, 0.25, -np.pi, np.pi)
     return JointConfig(
         name=name,
-        id=int(common["id"]),
+        id=_get(common, "id", int, 0, w),
         calibration=cal,
-        velocity_limit=float(common.get("velocity_limit", defaults[0])),
-        accel_limit=float(common.get("accel_limit", defaults[1])),
-        position_min=float(common.get("position_min", defaults[2])),
-        position_max=float(common.get("position_max", defaults[3])),
-        stall_torque=float(common.get("stall_torque", XL430_STALL_TORQUE)),
+        velocity_limit=_get(common, "velocity_limit", float, defaults[0], w),
+        accel_limit=_get(common, "accel_limit", float, defaults[1], w),
+        position_min=_get(common, "position_min", float, defaults[2], w),
+        position_max=_get(common, "position_max", float, defaults[3], w),
+        stall_torque=_get(common, "stall_torque", float, XL430_STALL_TORQUE, w),
     )
 
 

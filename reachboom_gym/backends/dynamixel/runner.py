@@ -38,6 +38,10 @@ class EpisodeResult:
         policy_time_median, policy_time_max: policy compute time per step, s.
         error: the hardware error that ended the episode early, if any.
         measured: measured states (steps + 1, 6).
+        reset_time: how long the reset move took, s.
+        retries: bus retries over the episode (reset excluded).
+        events: the backend's events over the episode (``watchdog``, ``reset:watchdog``: a tripped
+            Bus Watchdog cleared and re-armed, in a step or in the reset before it).
     """
 
     success: bool
@@ -48,6 +52,9 @@ class EpisodeResult:
     policy_time_max: float
     error: str | None = None
     measured: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    reset_time: float = 0.0
+    retries: int = 0
+    events: list[str] = field(default_factory=list)
 
 
 @contextlib.contextmanager
@@ -87,10 +94,25 @@ def add_hardware_args(ap: argparse.ArgumentParser) -> None:
 
     ap.add_argument("--port", default=None, help="serial device (default: the config's)")
     ap.add_argument("--config", default=str(prototype_config_path()), help="hardware TOML")
-    ap.add_argument("--dt", type=float, default=0.1, help="control period, s")
-    ap.add_argument("--emulate", action="store_true", help="run against a freshly started emulator")
-    ap.add_argument("--home", action="store_true", help="take the boom to be at the config's home_length")
-    ap.add_argument("--out", type=Path, default=Path("out/hardware"))
+    ap.add_argument("--dt", type=_positive, default=0.1, help="control period, s")
+    ap.add_argument("--emulate", action="store_true", help="run against a freshly started emulator (on a pty)")
+    ap.add_argument(
+        "--home",
+        action="store_true",
+        help="after a power-up the boom's multi-turn position is lost: retract it to the config's "
+        "home_length and pass --home to take it to be there",
+    )
+    ap.add_argument("--out", type=Path, default=Path("out/hardware"), help="output folder (default out/hardware)")
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}") from None
+    if not (np.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be > 0 s, got {text!r}")
+    return v
 
 
 def cli_hardware_env(
@@ -107,6 +129,11 @@ def cli_hardware_env(
         args: parsed options.
         log_path: the backend's CSV log.
         **config_overrides: :meth:`DynamixelConfig.from_toml` overrides.
+
+    Raises:
+        ValueError: a bad config (file, key, type or value named) or option.
+        HardwareError: the port cannot be opened, the motors do not answer, the boom is not homed (the
+            message names ``--home``) -- each after a safe stop.
     """
     if args.home or args.emulate:
         config_overrides.setdefault("homing", "assume_home")
@@ -115,6 +142,8 @@ def cli_hardware_env(
     if args.emulate:
         from reachboom_gym.backends.emulator import EmulatorProcess
 
+        if args.port is not None:
+            raise ValueError("give --emulate or --port, not both (--emulate starts its own emulator)")
         port = stack.enter_context(EmulatorProcess(cfg)).port
         cfg = cfg.replace(**EMULATOR_HOST_OVERRIDES)
     env = stack.enter_context(hardware_env(cfg, port=port, log_path=log_path, dt=args.dt))
@@ -126,19 +155,25 @@ def run_episode(
 ) -> EpisodeResult:
     """Run ``policy`` on ``env`` from ``options`` (default the rock-grasp task) until it ends.
 
-    A :class:`~reachboom_gym.backends.dynamixel.backend.HardwareError` ends the episode (the backend has
-    already stopped safely) and is reported in ``error``.
+    A :class:`~reachboom_gym.backends.dynamixel.backend.HardwareError` in the reset or a step ends the
+    episode (the backend has already stopped safely) and is reported in ``error``.
     """
     from tqdm import tqdm
 
     from reachboom_gym.backends.dynamixel.backend import HardwareError
 
-    obs, info = env.reset(options=options or ROCK_GRASP_OPTIONS)
+    t_reset = time.perf_counter()
+    try:
+        obs, info = env.reset(options=options or ROCK_GRASP_OPTIONS)
+    except HardwareError as e:
+        return EpisodeResult(False, 0, float("nan"), 0.0, 0.0, 0.0, error=f"reset: {e}")
+    reset_time = time.perf_counter() - t_reset
     policy.reset()
     xs = [np.asarray(obs[:6], dtype=float)]
     times: list[float] = []
     t0 = time.perf_counter()
-    success, error, steps = False, None, 0
+    success, error, steps, retries = False, None, 0, 0
+    events: list[str] = []
     bar = tqdm(total=max_steps, desc="hardware", disable=not progress, leave=False)
     try:
         for k in range(1, max_steps + 1):
@@ -148,6 +183,9 @@ def run_episode(
             times.append(time.perf_counter() - tp)
             obs, _, terminated, truncated, info = env.step(action)
             xs.append(np.asarray(obs[:6], dtype=float))
+            binfo = info.get("backend", {})
+            retries += int(binfo.get("retries", 0))
+            events += list(binfo.get("events", []))
             bar.update(1)
             if terminated or truncated:
                 success = bool(info.get("is_success", False))
@@ -167,6 +205,9 @@ def run_episode(
         policy_time_max=float(np.max(times)) if times else 0.0,
         error=error,
         measured=np.asarray(xs),
+        reset_time=reset_time,
+        retries=retries,
+        events=events,
     )
 
 
