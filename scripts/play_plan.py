@@ -1,43 +1,55 @@
 """Plan the paper's rock-grasp motion with SCP and play it open loop on the motors (or the emulator).
 
 Start [0, 0, 0.15] m -> goal [-0.01, -0.07, 0.95] m (paper §6). Usage:
-``python scripts/play_plan.py --port /dev/ttyUSB0 [--config FILE] [--emulate] [--horizon 10] [--out DIR]``.
+``python scripts/play_plan.py --port /dev/ttyUSB0 --home [--config FILE] [--horizon 10] [--out DIR]`` or
+``python scripts/play_plan.py --emulate`` (``--home``: the boom retracted to the config's home_length after a power-up).
 Writes the nominal plan (CSV), the measured log (CSV), Fig. 10-11 style PNG, and prints a table.
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 
 import numpy as np
 
 from policies.open_loop import OpenLoopPolicy
 from policies.scp import ScpConfig, SCPPlanner
-from reachboom_gym.backends.dynamixel.plots import plot_hardware
-from reachboom_gym.backends.dynamixel.runner import (
-    ROCK_GRASP_OPTIONS,
-    add_hardware_args,
-    cli_hardware_env,
-    read_log,
-    run_episode,
-    save_plan_csv,
-)
+from reachboom_gym.backends.dynamixel.cli import OneLineParser, fail, missing_hardware_extra
 from reachboom_gym.config import ROCK_GRASP_GOAL, ROCK_GRASP_INIT
 from reachboom_gym.model import inverse_kinematics
 
+PROG = "play_plan.py"
+
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    try:
+        from reachboom_gym.backends.dynamixel.backend import HardwareError
+        from reachboom_gym.backends.dynamixel.plots import plot_hardware
+        from reachboom_gym.backends.dynamixel.runner import (
+            ROCK_GRASP_OPTIONS,
+            add_hardware_args,
+            cli_hardware_env,
+            read_log,
+            run_episode,
+            save_plan_csv,
+        )
+    except ModuleNotFoundError as e:
+        return missing_hardware_extra(PROG, e)
+    ap = OneLineParser(prog=PROG, description=__doc__.splitlines()[0])
     add_hardware_args(ap)
     ap.add_argument("--horizon", type=float, default=10.0, help="plan duration, s (paper: 10)")
     ap.add_argument("--extra-steps", type=int, default=20, help="steps played after the plan (holding)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "play_plan.csv"
+    if not args.horizon > 0 or args.extra_steps < 0:
+        return fail(PROG, f"--horizon must be > 0 s and --extra-steps >= 0, got {args.horizon!r}, {args.extra_steps!r}")
     with contextlib.ExitStack() as stack:
         # play the plan's own velocity profile (commands clamped as they leave), as the paper did
-        _, env = cli_hardware_env(stack, args, log, integrate_from="reference")
+        try:
+            _, env = cli_hardware_env(stack, args, log, integrate_from="reference")
+        except (ValueError, HardwareError) as e:
+            return fail(PROG, e)
         n = int(round(args.horizon / args.dt))
         planner = SCPPlanner(ScpConfig.from_env_config(env.unwrapped.config, N=n))
         q0, qg = (

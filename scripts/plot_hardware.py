@@ -6,22 +6,30 @@ Usage: ``python scripts/plot_hardware.py LOG.csv [--plan PLAN.csv] [--out FIG.pn
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
+from reachboom_gym.backends.dynamixel.cli import OneLineParser, fail
 from reachboom_gym.backends.dynamixel.plots import plot_hardware, plot_timing
 from reachboom_gym.backends.dynamixel.runner import read_log, summarize_log
 
+PROG = "plot_hardware.py"
+
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog=PROG, description=__doc__.splitlines()[0])
     ap.add_argument("log", type=Path, help="the backend's CSV log")
     ap.add_argument("--plan", type=Path, default=None, help="nominal plan CSV (from play_plan.py)")
     ap.add_argument("--out", type=Path, default=None, help="PNG path (default: next to the log)")
     ap.add_argument("--timing", action="store_true", help="also plot loop-timing histograms")
     args = ap.parse_args(argv)
+    for name, path in (("log", args.log), ("--plan", args.plan)):
+        if path is not None and not path.is_file():
+            return fail(PROG, f"{name} {str(path)!r} not found")
     out = args.out or args.log.with_suffix(".png")
-    png = plot_hardware(args.log, out, args.plan)
+    try:
+        png = plot_hardware(args.log, out, args.plan)
+    except (ValueError, KeyError) as e:
+        return fail(PROG, f"{args.log} is not a backend log with control-loop samples: {e}")
     log = read_log(args.log)
     print(f"{'samples':>8} {'duration [s]':>13} {'max |load| [%]':>15}")
     loads = max(abs(log[f"load_{k}"]).max() for k in range(3))

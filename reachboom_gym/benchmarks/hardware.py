@@ -8,8 +8,11 @@
   loop can beat it;
 * 100 Hz sustained with the MPC (accel) in the loop on the rock-grasp task (achieved step rate, and
   the fraction of cycles that started > 2 ms after their slot), plain and at real-time priority;
-* what a real bus costs: bytes per cycle / baud (computed), and the cycle measured with the emulator
-  modelling serial transfer time at 57600 and 1 000 000 baud.
+* what a real bus costs: bytes per cycle / baud (computed; with the fastest loop the bus budget of
+  :mod:`reachboom_gym.backends.dynamixel.budget` allows at 0.1 s steps), and the cycle measured with the
+  emulator modelling serial transfer time at 57600 and 1 000 000 baud.
+
+The loops run the prototype config at 1 Mbaud (the backend refuses 50 Hz at the prototype's 57600).
 
 Everything runs against the emulator in a child process on the same machine; on a shared machine the
 tails reflect the scheduler as much as the code (the load average is recorded on every row).
@@ -25,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from reachboom_gym.backends.dynamixel.backend import DynamixelBackend
+from reachboom_gym.backends.dynamixel.budget import max_rate_hz as budget_max_rate_hz
 from reachboom_gym.backends.dynamixel.bus import BusError, MotorBus
 from reachboom_gym.backends.dynamixel.config import DynamixelConfig
 from reachboom_gym.backends.dynamixel.runner import read_log, summarize_log
@@ -52,6 +56,9 @@ def _load() -> float:
 
 
 def _config(**kw: object) -> DynamixelConfig:
+    """The prototype config on a 1 Mbaud bus (what carries the 50-100 Hz loops; the pty itself does not
+    limit the rate unless transfer time is modelled), unless ``baudrate`` is given."""
+    kw.setdefault("baudrate", 1_000_000)
     return DynamixelConfig.prototype(homing="assume_home", latency_timer_ms=8.0, max_retries=5, **kw)
 
 
@@ -316,6 +323,7 @@ def run(budget: str) -> list[Row]:
                 "",
                 None,
                 max_rate_hz=1.0 / t,
+                budget_max_rate_hz=budget_max_rate_hz(baud, dt=0.1),
             )
         )
     for baud in (57600, 1_000_000):

@@ -34,3 +34,12 @@ def emulator(hw_config: DynamixelConfig) -> Iterator[EmulatorProcess]:
     """A fresh emulator with the boom at the rock-grasp start [0, 0, 0.15]."""
     with EmulatorProcess(hw_config, q0=(0.0, 0.0, 0.15)) as emu:
         yield emu
+
+
+@pytest.fixture
+def emulator_factory() -> Iterator[EmulatorProcess]:
+    """Three motors as they leave the factory: all ID 1 at 57600 baud."""
+    from reachboom_gym.backends.emulator.bus import FACTORY_MOTORS
+
+    with EmulatorProcess(DynamixelConfig.prototype(), motors=FACTORY_MOTORS) as emu:
+        yield emu

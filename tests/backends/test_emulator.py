@@ -155,6 +155,72 @@ def test_bus_watchdog_stops_a_silent_host(bus: MotorBus, emulator: EmulatorProce
     bus.write("Goal_Velocity", 1, 10)
 
 
+def test_tripped_watchdog_keeps_goal_refuses_writes_until_zero(bus: MotorBus, emulator: EmulatorProcess) -> None:
+    """e-Manual Bus Watchdog(98): a trip stops the motor at once and reads -1; goal values refuse writes
+    (Data Range Error) until 0 is written; the Goal Velocity register keeps its value, so after the
+    clear the motor follows it again unless the host writes a new one."""
+    bus.write("Operating_Mode", 1, 1)
+    bus.write("Torque_Enable", 1, 1)
+    bus.write("Goal_Velocity", 1, 60)
+    bus.write("Bus_Watchdog", 1, 5)  # 100 ms
+    time.sleep(0.4)
+    assert emulator.register(1, "Bus_Watchdog") == -1 and bus.read("Present_Velocity", 1) == 0
+    assert bus.read("Goal_Velocity", 1) == 60
+    bus.write("Bus_Watchdog", 1, 10)  # only 0 clears the error
+    assert bus.read("Bus_Watchdog", 1) == -1
+    with pytest.raises(BusError, match="out of range"):
+        bus.write("Goal_Velocity", 1, 0)
+    bus.write("Bus_Watchdog", 1, 0)
+    time.sleep(0.3)
+    assert bus.read("Present_Velocity", 1) > 30  # the old goal again: the host must write a new one
+    bus.write("Goal_Velocity", 1, 0)
+
+
+def test_baud_rate_id_and_collisions(emulator_factory: EmulatorProcess) -> None:
+    """Motors answer only at their own Baud Rate(8); an ID(7)/Baud Rate(8) write answers from the old ID
+    at the old rate, then takes effect; motors sharing an ID collide; EEPROM survives a reboot."""
+    emu = emulator_factory
+    at_1m = MotorBus(emu.port, 1_000_000, (1,), latency_ms=20.0)
+    at_1m.open()
+    with pytest.raises(BusError) as e:
+        at_1m.ping(1)
+    assert e.value.kind == "timeout"  # factory motors listen at 57600
+    at_1m.close()
+    b = MotorBus(emu.port, 57600, (1,), latency_ms=20.0)
+    b.open()
+    try:
+        with pytest.raises(BusError) as e:
+            b.ping(1)
+        assert e.value.kind in ("corrupt", "timeout")  # three motors at ID 1 answer at once
+        emu.connect([2])
+        assert b.ping(1) == 1060
+        b.write("Homing_Offset", 1, 1000)
+        present = b.read("Present_Position", 1)
+        b.write("ID", 1, 9)
+        assert b.ping(9) == 1060 and emu.motor_register(2, "ID") == 9
+        b.write("Baud_Rate", 9, 3)
+        with pytest.raises(BusError):
+            b.ping(9)
+        b.set_baudrate(1_000_000)
+        assert b.ping(9) == 1060
+        b.reboot(9)
+        time.sleep(0.05)
+        assert b.ping(9) == 1060  # ID and baud rate are EEPROM: kept
+        assert b.read("Homing_Offset", 9) == 1000  # EEPROM too; the turn count is lost:
+        after = b.read("Present_Position", 9) - 1000
+        assert 0 <= after < 4096 and after == (present - 1000) % 4096
+    finally:
+        b.close()
+    s = emu.stats()
+    assert s["collisions"] >= 1 and s["unheard"] >= 2
+
+
+def test_homing_offset_shifts_present_position(bus: MotorBus, emulator: EmulatorProcess) -> None:
+    before = bus.read("Present_Position", 2)
+    bus.write("Homing_Offset", 2, -500)
+    assert bus.read("Present_Position", 2) == before - 500  # Present = Actual + Homing Offset
+
+
 def test_overload_latches_alert(bus: MotorBus, emulator: EmulatorProcess) -> None:
     bus.write("Torque_Enable", 2, 1)
     emulator.inject(Fault("overload", ids=(2,)))

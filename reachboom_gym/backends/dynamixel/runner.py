@@ -2,7 +2,8 @@
 
 Scripts (``scripts/run_hardware.py``, ``play_plan.py``, ``plot_hardware.py``) are thin wrappers around
 these functions. Nothing here imports the ``policies`` package: a policy is any object with
-``reset()`` and ``predict(obs) -> (action, state)``.
+``reset()`` and ``predict(obs) -> (action, state)``. The log readers need no ``hardware`` extra (the
+backend is imported where an env is built).
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from typing import Any
 
 import numpy as np
 
-from reachboom_gym.backends.dynamixel.backend import DynamixelBackend
 from reachboom_gym.backends.dynamixel.config import DynamixelConfig
 from reachboom_gym.config import ROCK_GRASP_GOAL, ROCK_GRASP_INIT
 
@@ -69,6 +69,7 @@ def hardware_env(
     import gymnasium as gym
 
     import reachboom_gym  # noqa: F401 - registers the envs
+    from reachboom_gym.backends.dynamixel.backend import DynamixelBackend
 
     backend = DynamixelBackend(config, dt=dt, port=port, log_path=log_path)
     try:
