@@ -27,7 +27,9 @@ def main(argv: list[str] | None = None) -> int:
         "--model-timing", action="store_true", help="add serial transfer time at the config's baud"
     )
     ap.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
-    ap.add_argument("--factory", action="store_true", help="motors at factory defaults (all ID 1, 57600 baud)")
+    ap.add_argument(
+        "--factory", action="store_true", help="motors at factory defaults (all ID 1, 57600 baud)"
+    )
     args = ap.parse_args(argv)
     if args.duration is not None and not args.duration > 0:
         return fail(PROG, f"--duration must be > 0 s, got {args.duration!r}")

@@ -2,7 +2,8 @@
 
 Start [0, 0, 0.15] m -> goal [-0.01, -0.07, 0.95] m (paper §6). Usage:
 ``python scripts/play_plan.py --port /dev/ttyUSB0 --home [--config FILE] [--horizon 10] [--out DIR]`` or
-``python scripts/play_plan.py --emulate`` (``--home``: the boom retracted to the config's home_length after a power-up).
+``python scripts/play_plan.py --emulate`` (``--home``: after a power-up, the boom retracted to the
+config's home_length).
 Writes the nominal plan (CSV), the measured log (CSV), Fig. 10-11 style PNG, and prints a table.
 """
 
@@ -43,7 +44,10 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "play_plan.csv"
     if not args.horizon > 0 or args.extra_steps < 0:
-        return fail(PROG, f"--horizon must be > 0 s and --extra-steps >= 0, got {args.horizon!r}, {args.extra_steps!r}")
+        return fail(
+            PROG,
+            f"--horizon must be > 0 s and --extra-steps >= 0, got {args.horizon!r}, {args.extra_steps!r}",
+        )
     with contextlib.ExitStack() as stack:
         # play the plan's own velocity profile (commands clamped as they leave), as the paper did
         try:

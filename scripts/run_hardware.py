@@ -77,7 +77,8 @@ def _trial_row(k: int, res: Any) -> dict[str, Any]:
 def _print_row(row: dict[str, Any]) -> None:
     print(
         f"{row['trial']:>5} {row['success']!s:<8} {1e3 * row['final_error_m']:>9.1f} {row['steps']:>5} "
-        f"{row['reset_s']:>7.1f} {row['episode_s']:>9.1f} {row['retries']:>7} {row['watchdog_recoveries']:>8}  "
+        f"{row['reset_s']:>7.1f} {row['episode_s']:>9.1f} {row['retries']:>7} "
+        f"{row['watchdog_recoveries']:>8}  "
         f"{row['fault'] or '-'}",
         flush=True,
     )
@@ -137,7 +138,8 @@ def _write_outputs(args: argparse.Namespace, rows: list[dict[str, Any]], log: Pa
     (args.out / f"run_{args.policy}.json").write_text(json.dumps(summary, indent=2))
     print(
         f"{len(ok)}/{len(rows)} trials reached the goal; loop jitter p99 "
-        f"{1e3 * timing.get('jitter_p99_s', float('nan')):.3f} ms, cycle {1e3 * timing.get('cycle_median_s', float('nan')):.3f} ms"
+        f"{1e3 * timing.get('jitter_p99_s', float('nan')):.3f} ms, "
+        f"cycle {1e3 * timing.get('cycle_median_s', float('nan')):.3f} ms"
     )
     return trials_csv
 

@@ -47,8 +47,12 @@ def _parser() -> argparse.ArgumentParser:
     sid.add_argument("new", type=_motor_id)
     sid.add_argument("--baud", type=_baud, default=None, help="its baud rate (default: look at every one)")
     conf = sub.add_parser("configure", help="switch the baud rate and configure the config's motors")
-    conf.add_argument("--baud", type=_baud, default=1_000_000, help="bus speed to switch to (default 1000000)")
-    conf.add_argument("--write-config", type=Path, default=None, help="write a copy of the config with the new baud")
+    conf.add_argument(
+        "--baud", type=_baud, default=1_000_000, help="bus speed to switch to (default 1000000)"
+    )
+    conf.add_argument(
+        "--write-config", type=Path, default=None, help="write a copy of the config with the new baud"
+    )
     lat = sub.add_parser("latency", help="check the USB adapter's latency timer and set it to --ms")
     lat.add_argument("--ms", type=int, default=1, choices=range(1, 256), metavar="MS", help="default 1")
     return ap
@@ -79,7 +83,9 @@ def _baud(text: str) -> int:
 
 
 def _print_motors(motors: list[Any]) -> None:
-    print(f"{'id':>4} {'baud':>8} {'model':<11} {'fw':>3} {'mode':<18} {'torque':>6} {'vel.limit':>9}  errors")
+    print(
+        f"{'id':>4} {'baud':>8} {'model':<11} {'fw':>3} {'mode':<18} {'torque':>6} {'vel.limit':>9}  errors"
+    )
     for m in motors:
         print(
             f"{m.id:>4} {m.baudrate:>8} {m.model_name:<11} {m.firmware:>3} {m.mode:<18} {m.torque:>6} "
@@ -100,17 +106,23 @@ def _scan(bus: Any, cfg: Any) -> int:
     missing = [f"{name} (id {i})" for i, name in want.items() if where.get(i) != cfg.baudrate]
     if not motors:
         if not problems:
-            print("no motor answers at any baud rate: check the 12 V supply and the cable (the USB adapter "
-                  "alone does not power them)")
+            print(
+                "no motor answers at any baud rate: check the 12 V supply and the cable (the USB adapter "
+                "alone does not power them)"
+            )
         return 1
     elsewhere = {where.get(i) for i in want}
     if missing and len(elsewhere) == 1 and None not in elsewhere:
-        print(f"the config's motors answer at {elsewhere.pop()} baud, the config says {cfg.baudrate}: "
-              "set [bus] baudrate (configure --write-config writes a copy of the config with it)")
+        print(
+            f"the config's motors answer at {elsewhere.pop()} baud, the config says {cfg.baudrate}: "
+            "set [bus] baudrate (configure --write-config writes a copy of the config with it)"
+        )
         return 1
     if missing:
-        print(f"the config expects ids {sorted(want)} at {cfg.baudrate} baud; not there: {missing}. "
-              "Give each motor its id (set-id, one motor connected at a time), then run configure")
+        print(
+            f"the config expects ids {sorted(want)} at {cfg.baudrate} baud; not there: {missing}. "
+            "Give each motor its id (set-id, one motor connected at a time), then run configure"
+        )
         return 1
     print(f"all of the config's motors answer at {cfg.baudrate} baud")
     return 0
@@ -154,7 +166,7 @@ def _at(bus: Any, baud: int, dxl_id: int) -> bool:
 
 
 def _switch_baud(bus: Any, cfg: Any, found: dict[int, int], baud: int) -> list[int]:
-    """Torque off and Baud Rate(8) on each motor at its present baud; the IDs that answer at ``baud`` after."""
+    """Torque off and Baud Rate(8) on each motor at its present baud; the IDs answering at ``baud`` after."""
     from reachboom_gym.backends.dynamixel.bus import BusError
     from reachboom_gym.backends.dynamixel.control_table import BAUD_RATES
     from reachboom_gym.backends.dynamixel.scan import scan_ids
@@ -205,7 +217,9 @@ def write_config_copy(src: Path, dst: Path, values: dict[str, str]) -> None:
     """Copy the TOML ``src`` to ``dst`` with ``key = value`` lines replaced (comments kept)."""
     text = src.read_text()
     for key, value in values.items():
-        text, n = re.subn(rf"(?m)^(\s*{key}\s*=\s*)[^#\n]*?(\s*(#.*)?)$", rf"\g<1>{value}\g<2>", text, count=1)
+        text, n = re.subn(
+            rf"(?m)^(\s*{key}\s*=\s*)[^#\n]*?(\s*(#.*)?)$", rf"\g<1>{value}\g<2>", text, count=1
+        )
         if n != 1:
             raise ValueError(f"{src}: no '{key} = ...' line to replace")
     dst.parent.mkdir(parents=True, exist_ok=True)
@@ -218,8 +232,10 @@ def _configure(bus: Any, cfg: Any, args: argparse.Namespace) -> int:
     found = {i: b for b, ids in scan_baud_rates(bus, cfg.ids).items() for i in ids}
     missing = [f"{j.name} (id {j.id})" for j in cfg.joints if j.id not in found]
     if missing:
-        print(f"not on the bus at any baud rate: {missing}; found {found or 'nothing'}. Give each motor its "
-              "id first (set-id, one motor connected at a time)")
+        print(
+            f"not on the bus at any baud rate: {missing}; found {found or 'nothing'}. Give each motor its "
+            "id first (set-id, one motor connected at a time)"
+        )
         return 1
     print("found " + ", ".join(f"id {i} at {b} baud" for i, b in sorted(found.items())))
     answering = _switch_baud(bus, cfg, found, args.baud)

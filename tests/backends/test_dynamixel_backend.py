@@ -494,4 +494,7 @@ def test_unhomed_boom_message_names_the_flag(
     with pytest.raises(HardwareError, match=r"has restarted since it was homed.*0.15 m.*--home"):
         DynamixelBackend(hw_config.replace(homing="refuse"), port=emulator.port, log_path=tmp_path / "l.csv")
     rows = _log(tmp_path / "l.csv")
-    assert rows[-1]["event"].startswith("safe_stop: setup failed") and "torque off on ids [1, 2, 3]" in rows[-1]["event"]
+    assert (
+        rows[-1]["event"].startswith("safe_stop: setup failed")
+        and "torque off on ids [1, 2, 3]" in rows[-1]["event"]
+    )

@@ -155,7 +155,9 @@ def test_bus_watchdog_stops_a_silent_host(bus: MotorBus, emulator: EmulatorProce
     bus.write("Goal_Velocity", 1, 10)
 
 
-def test_tripped_watchdog_keeps_goal_refuses_writes_until_zero(bus: MotorBus, emulator: EmulatorProcess) -> None:
+def test_tripped_watchdog_keeps_goal_refuses_writes_until_zero(
+    bus: MotorBus, emulator: EmulatorProcess
+) -> None:
     """e-Manual Bus Watchdog(98): a trip stops the motor at once and reads -1; goal values refuse writes
     (Data Range Error) until 0 is written; the Goal Velocity register keeps its value, so after the
     clear the motor follows it again unless the host writes a new one."""

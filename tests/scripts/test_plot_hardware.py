@@ -19,7 +19,9 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_plot_hardware_smoke(tmp_path: Path) -> None:
     import importlib.util
 
-    cfg = DynamixelConfig.prototype(homing="assume_home", baudrate=1_000_000, latency_timer_ms=4.0, rate_hz=50.0)
+    cfg = DynamixelConfig.prototype(
+        homing="assume_home", baudrate=1_000_000, latency_timer_ms=4.0, rate_hz=50.0
+    )
     log = tmp_path / "log.csv"
     with EmulatorProcess(cfg) as emu, DynamixelBackend(cfg, port=emu.port, log_path=log) as be:
         be.reset(np.array([0.0, 0.0, 0.15, 0, 0, 0]))

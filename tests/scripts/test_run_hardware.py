@@ -71,7 +71,11 @@ def test_readme_command_on_a_freshly_powered_boom(tmp_path: Path) -> None:
         no_home = [a for a in args if a != "--home"]
         res = _run(no_home, tmp_path / "no_home", timeout=60)
         assert res.returncode == 2 and "Traceback" not in res.stderr
-        assert res.stderr.count("\n") == 1 and "--home" in res.stderr and "restarted since it was homed" in res.stderr
+        assert (
+            res.stderr.count("\n") == 1
+            and "--home" in res.stderr
+            and "restarted since it was homed" in res.stderr
+        )
         assert emu.torque_enabled() == [0, 0, 0]
         res = _run(args, tmp_path)
         _check_trials(tmp_path, res, int(args[args.index("--episodes") + 1]))
@@ -82,8 +86,18 @@ def test_readme_command_on_a_freshly_powered_boom(tmp_path: Path) -> None:
 def test_trials_with_pauses_longer_than_the_watchdog(tmp_path: Path) -> None:
     """--pause longer than the (emulator host's 0.5 s) Bus Watchdog: each later trial's reset clears it."""
     res = _run(
-        ["scripts/run_hardware.py", "--emulate", "--policy", "pd", "--episodes", "3", "--max-steps", "8",
-         "--pause", "0.8"],
+        [
+            "scripts/run_hardware.py",
+            "--emulate",
+            "--policy",
+            "pd",
+            "--episodes",
+            "3",
+            "--max-steps",
+            "8",
+            "--pause",
+            "0.8",
+        ],
         tmp_path,
     )
     assert res.returncode == 0, res.stderr
@@ -111,12 +125,20 @@ def test_config_and_port_errors_are_one_line(tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text(prototype_config_path().read_text().replace("rate_hz = 20", 'rate_hz = "fast"'))
     _one_line_error(
-        _run([*base, "--emulate", "--config", str(bad)], tmp_path), str(bad), "[loop] rate_hz", "a number", "'fast'"
+        _run([*base, "--emulate", "--config", str(bad)], tmp_path),
+        str(bad),
+        "[loop] rate_hz",
+        "a number",
+        "'fast'",
     )
     fast = tmp_path / "fast.toml"
     fast.write_text(prototype_config_path().read_text().replace("rate_hz = 20", "rate_hz = 50"))
-    _one_line_error(_run([*base, "--emulate", "--config", str(fast)], tmp_path), "rate_hz <= 30", "115200 baud")
-    _one_line_error(_run([*base, "--emulate", "--config", str(tmp_path / "nope.toml")], tmp_path), "not found")
+    _one_line_error(
+        _run([*base, "--emulate", "--config", str(fast)], tmp_path), "rate_hz <= 30", "115200 baud"
+    )
+    _one_line_error(
+        _run([*base, "--emulate", "--config", str(tmp_path / "nope.toml")], tmp_path), "not found"
+    )
     _one_line_error(_run([*base, "--emulate", "--episodes", "0"], tmp_path), "--episodes", "must be >= 1")
     _one_line_error(_run([*base, "--emulate", "--port", "/dev/ttyUSB0"], tmp_path), "--emulate or --port")
 
@@ -129,7 +151,11 @@ def test_missing_hardware_extra_names_the_install_command(tmp_path: Path) -> Non
         "runpy.run_path('scripts/run_hardware.py', run_name='__main__')"
     )
     res = subprocess.run(
-        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120,
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     _one_line_error(res, 'pip install -e ".[hardware]"', "dynamixel_sdk")

@@ -21,7 +21,11 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 def _setup(port: str, *args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "scripts/setup_motors.py", "--port", port, *args],
-        cwd=ROOT, capture_output=True, text=True, timeout=timeout, env=ENV,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=ENV,
     )
 
 
@@ -67,9 +71,24 @@ def test_factory_motors_to_a_running_boom(tmp_path: Path) -> None:
 
         out = tmp_path / "run"
         run = subprocess.run(
-            [sys.executable, "scripts/run_hardware.py", "--config", str(boom), "--home", "--policy", "pd",
-             "--max-steps", "5", "--out", str(out)],
-            cwd=ROOT, capture_output=True, text=True, timeout=180, env=ENV,
+            [
+                sys.executable,
+                "scripts/run_hardware.py",
+                "--config",
+                str(boom),
+                "--home",
+                "--policy",
+                "pd",
+                "--max-steps",
+                "5",
+                "--out",
+                str(out),
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=180,
+            env=ENV,
         )
         assert run.returncode == 0, run.stderr
         with open(out / "run_pd.csv") as fh:
@@ -101,7 +120,7 @@ def test_latency_timer_the_os_refuses_prints_the_command(tmp_path: Path) -> None
     res = _setup("/dev/ttyUSB4", "--sysfs-root", str(root), "latency")
     path = root / "ttyUSB4" / "latency_timer"
     assert res.returncode == 1, res.stdout + res.stderr
-    assert f"cannot be set here" in res.stdout and f"run: echo 1 | sudo tee {path}" in res.stdout
+    assert "cannot be set here" in res.stdout and f"run: echo 1 | sudo tee {path}" in res.stdout
 
 
 def _one_line(res: subprocess.CompletedProcess[str], *needles: str) -> None:

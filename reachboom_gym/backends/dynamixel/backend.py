@@ -46,12 +46,12 @@ from reachboom_gym.backends.base import Backend, FloatArray
 from reachboom_gym.backends.dynamixel import budget as bus_budget
 from reachboom_gym.backends.dynamixel.bus import ALERT_BIT, BusError, MotorBus
 from reachboom_gym.backends.dynamixel.config import DynamixelConfig
-from reachboom_gym.backends.dynamixel.scan import scan_baud_rates
 from reachboom_gym.backends.dynamixel.control_table import (
     OPERATING_MODES,
     TICKS_PER_TURN,
     decode_hardware_error,
 )
+from reachboom_gym.backends.dynamixel.scan import scan_baud_rates
 from reachboom_gym.backends.dynamixel.units import (
     RAD_PER_TICK,
     RAD_S_PER_VELOCITY_UNIT,
@@ -236,7 +236,8 @@ class DynamixelBackend(Backend):
         if not homed and cfg.homing == "refuse":
             raise HardwareError(
                 f"the boom motor (id {boom.id}) has restarted since it was homed (power-up or reboot): its "
-                f"multi-turn position is unknown. Retract the boom to its home length ({cfg.home_length:g} m) "
+                f"multi-turn position is unknown. Retract the boom to its home length "
+                f"({cfg.home_length:g} m) "
                 "and run again with --home (scripts) or homing = 'assume_home' (config)"
             )
         for j in cfg.joints:
@@ -772,7 +773,9 @@ class DynamixelBackend(Backend):
         self._closed = True
 
     def close(self) -> None:
-        """Goal velocity 0, torque off, port closed, a ``safe_stop: close()`` log row, log closed. Idempotent."""
+        """Goal velocity 0, torque off, port closed, a ``safe_stop: close()`` log row, log closed.
+
+        Idempotent."""
         if not self._closed:
             self._shutdown("close()")
 

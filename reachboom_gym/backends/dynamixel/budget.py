@@ -90,7 +90,9 @@ def bus_budget(rate_hz: float, baudrate: int, n_motors: int = 3, return_delay_us
     return BusBudget(float(rate_hz), int(baudrate), cycle, health, load)
 
 
-def max_rate_hz(baudrate: int, n_motors: int = 3, return_delay_us: float = 0.0, dt: float | None = None) -> float:
+def max_rate_hz(
+    baudrate: int, n_motors: int = 3, return_delay_us: float = 0.0, dt: float | None = None
+) -> float:
     """The fastest loop rate (Hz) the bus carries within :data:`MAX_BUS_LOAD`.
 
     With ``dt`` (the env's control period, s) the fastest rate with a whole number of cycles per step.
@@ -110,8 +112,10 @@ def min_baudrate(rate_hz: float, n_motors: int = 3, return_delay_us: float = 0.0
     return None
 
 
-def check_bus_budget(rate_hz: float, baudrate: int, dt: float, n_motors: int = 3, return_delay_us: float = 0.0) -> BusBudget:
-    """The budget of the loop, or ``ValueError`` naming the rate that fits and the baud that would carry it."""
+def check_bus_budget(
+    rate_hz: float, baudrate: int, dt: float, n_motors: int = 3, return_delay_us: float = 0.0
+) -> BusBudget:
+    """The budget of the loop, or ``ValueError`` naming the rate that fits and the baud that carries it."""
     b = bus_budget(rate_hz, baudrate, n_motors, return_delay_us)
     if b.fits:
         return b
@@ -124,7 +128,8 @@ def check_bus_budget(rate_hz: float, baudrate: int, dt: float, n_motors: int = 3
         else f"no XL430 baud rate carries {rate_hz:g} Hz"
     )
     raise ValueError(
-        f"rate_hz = {rate_hz:g} needs {100 * b.load:.0f} % of a {baudrate}-baud bus ({1e3 * b.cycle_s:.1f} ms "
+        f"rate_hz = {rate_hz:g} needs {100 * b.load:.0f} % of a {baudrate}-baud bus "
+        f"({1e3 * b.cycle_s:.1f} ms "
         f"per cycle + {1e3 * b.health_s:.1f} ms health check per {HEALTH_PERIOD_S:g} s; at most "
         f"{100 * MAX_BUS_LOAD:.0f} %): set rate_hz <= {top:g} (with dt = {dt:g} s), or {carry}"
     )

@@ -125,7 +125,9 @@ class MotorBus:
         """Switch the open port to ``baudrate`` bit/s (``BusError(kind='port')`` if the SDK refuses it)."""
         ok = self._guard(self.port.setBaudRate, int(baudrate))
         if not ok:
-            raise BusError(f"the dynamixel-sdk cannot open {self.port.port_name!r} at {baudrate} baud", "port")
+            raise BusError(
+                f"the dynamixel-sdk cannot open {self.port.port_name!r} at {baudrate} baud", "port"
+            )
         self.baudrate = int(baudrate)
 
     def broadcast_ping(self) -> dict[int, tuple[int, int]]:

@@ -35,7 +35,10 @@ def missing_hardware_extra(prog: str, err: ModuleNotFoundError) -> int:
     name = (err.name or "").split(".")[0]
     if name not in _HARDWARE_MODULES:
         raise err
-    return fail(prog, f"the hardware backend needs dynamixel-sdk and pyserial ({name} is not installed): {HARDWARE_EXTRA}")
+    return fail(
+        prog,
+        f"the hardware backend needs dynamixel-sdk and pyserial ({name} is not installed): {HARDWARE_EXTRA}",
+    )
 
 
 __all__ = ["HARDWARE_EXTRA", "OneLineParser", "fail", "missing_hardware_extra"]

@@ -373,7 +373,10 @@ def _boom_calibration(d: dict[str, Any], base_dir: Path | None) -> JointCalibrat
         )
         if "length_per_tick" in d and "length_per_turn" in d:
             raise ValueError("[joints.d3]: give length_per_tick or length_per_turn, not both")
-        lpt = _get(d, "length_per_tick", float, 0.0, w) or _get(d, "length_per_turn", float, 4.12e-5 * 4096, w) / 4096
+        lpt = (
+            _get(d, "length_per_tick", float, 0.0, w)
+            or _get(d, "length_per_turn", float, 4.12e-5 * 4096, w) / 4096
+        )
         return LinearBoomCalibration(
             _get(d, "ref_ticks", float, 300.0, w), _get(d, "ref_length", float, 0.2, w), lpt, direction
         )
@@ -414,7 +417,9 @@ def _joint_from_dict(name: str, d: dict[str, Any], base_dir: Path | None) -> Joi
         if "zero_ticks" not in d:
             raise ValueError(f"{w} needs zero_ticks")
         cal = RevoluteCalibration(
-            _get(d, "zero_ticks", float, 0.0, w), _get(d, "direction", int, 1, w), _get(d, "gear_ratio", float, 1.0, w)
+            _get(d, "zero_ticks", float, 0.0, w),
+            _get(d, "direction", int, 1, w),
+            _get(d, "gear_ratio", float, 1.0, w),
         )
         defaults = (1.0, 0.25, -np.pi, np.pi)
     return JointConfig(

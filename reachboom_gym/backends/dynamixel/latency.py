@@ -49,14 +49,18 @@ def read_latency_timer(port: str, root: Path = SYSFS_USB_SERIAL) -> int | None:
 
 
 def set_latency_timer(port: str, ms: int = 1, root: Path = SYSFS_USB_SERIAL) -> LatencyTimer:
-    """Set ``port``'s latency timer to ``ms`` (1..255) where the OS allows; else say the one line that does."""
+    """Set ``port``'s latency timer to ``ms`` (1..255) where the OS allows; else name the line that does."""
     if not 1 <= int(ms) <= 255:
         raise ValueError(f"latency timer must be 1..255 ms, got {ms!r}")
     path = latency_timer_path(port, root)
     before = read_latency_timer(port, root)
     if before is None:
         return LatencyTimer(
-            "absent", None, None, None, f"{port} has no latency timer (not a USB-serial adapter): nothing to set"
+            "absent",
+            None,
+            None,
+            None,
+            f"{port} has no latency timer (not a USB-serial adapter): nothing to set",
         )
     if before <= ms:
         return LatencyTimer("ok", path, before, before, f"USB latency timer of {port}: {before} ms")
@@ -74,7 +78,11 @@ def set_latency_timer(port: str, ms: int = 1, root: Path = SYSFS_USB_SERIAL) -> 
         )
     if after != ms:
         return LatencyTimer(
-            "refused", path, before, after, f"wrote {ms} to {path} but it reads {after}; run: echo {ms} | sudo tee {path}"
+            "refused",
+            path,
+            before,
+            after,
+            f"wrote {ms} to {path} but it reads {after}; run: echo {ms} | sudo tee {path}",
         )
     return LatencyTimer("set", path, before, after, f"USB latency timer of {port}: {before} ms -> {after} ms")
 
@@ -91,4 +99,10 @@ def latency_timer_advice(port: str, root: Path = SYSFS_USB_SERIAL) -> str | None
     )
 
 
-__all__ = ["LatencyTimer", "latency_timer_advice", "latency_timer_path", "read_latency_timer", "set_latency_timer"]
+__all__ = [
+    "LatencyTimer",
+    "latency_timer_advice",
+    "latency_timer_path",
+    "read_latency_timer",
+    "set_latency_timer",
+]

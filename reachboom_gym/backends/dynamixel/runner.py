@@ -96,14 +96,18 @@ def add_hardware_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--port", default=None, help="serial device (default: the config's)")
     ap.add_argument("--config", default=str(prototype_config_path()), help="hardware TOML")
     ap.add_argument("--dt", type=_positive, default=0.1, help="control period, s")
-    ap.add_argument("--emulate", action="store_true", help="run against a freshly started emulator (on a pty)")
+    ap.add_argument(
+        "--emulate", action="store_true", help="run against a freshly started emulator (on a pty)"
+    )
     ap.add_argument(
         "--home",
         action="store_true",
         help="after a power-up the boom's multi-turn position is lost: retract it to the config's "
         "home_length and pass --home to take it to be there",
     )
-    ap.add_argument("--out", type=Path, default=Path("out/hardware"), help="output folder (default out/hardware)")
+    ap.add_argument(
+        "--out", type=Path, default=Path("out/hardware"), help="output folder (default out/hardware)"
+    )
 
 
 def _positive(text: str) -> float:

@@ -128,10 +128,13 @@ def scan_bus(bus: MotorBus, bauds: tuple[int, ...] = SDK_BAUD_RATES) -> tuple[li
                 except BusError as e:
                     if e.kind == "port":
                         raise
-                    problems.append(f"id {i} at {b} baud answers a ping but not reads ({e}): several motors share it?")
+                    problems.append(
+                        f"id {i} at {b} baud answers a ping but not reads ({e}): several motors share it?"
+                    )
             if not answered and scan_ids(bus, [1]).get(1) == "collision":
                 problems.append(
-                    f"several motors answer at id 1 ({b} baud), as they leave the factory: connect them one at a "
+                    f"several motors answer at id 1 ({b} baud), as they leave the factory: connect them "
+                    "one at a "
                     "time and give each its id with set-id"
                 )
     finally:

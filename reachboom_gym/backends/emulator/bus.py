@@ -308,14 +308,12 @@ class EmulatedBus:
 
     def _ping(self, pkt: p.Packet, dev: Device | None, now: float, t: float, out: list) -> None:
         if pkt.id == p.BROADCAST_ID:
-            targets: list[Device | None] = sorted(self._listeners, key=lambda d: d.id)
+            targets = sorted(self._listeners, key=lambda d: d.id)
             ids = [d.id for d in self._listeners]
             self._collided |= {i for i in ids if ids.count(i) > 1}
         else:
-            targets = [dev]
+            targets = [dev] if dev is not None else []
         for d in targets:
-            if d is None:
-                continue
             params = d.get("Model_Number").to_bytes(2, "little") + bytes([d.get("Firmware_Version")])
             t = self._emit(out, t + self._rdt(d), [d.id], p.build_status(d.id, d.error_byte(), params))
 

@@ -56,6 +56,7 @@ def host_baudrate(fd: int) -> int | None:
         return int(struct.unpack("4I B 19B 2I", buf)[-1])
     return None
 
+
 #: after a stall of the emulator process the physics catches up in at most this many steps
 MAX_CATCH_UP_STEPS = 4
 #: how many recent timing samples the server keeps
