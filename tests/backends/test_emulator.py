@@ -336,3 +336,21 @@ def test_bytes_per_cycle_matches_the_wire(bus: MotorBus, emulator: EmulatorProce
     b = bytes_per_cycle()
     assert (after["bytes_in"] - before["bytes_in"]) == 10 * (b["sync_write"] + b["sync_read"])
     assert (after["bytes_out"] - before["bytes_out"]) == 10 * b["replies"]
+
+
+def test_budget_counts_the_bytes_the_emulator_sees(bus: MotorBus, emulator: EmulatorProcess) -> None:
+    """The bus budget's cycle and health-check byte counts are what crosses the wire."""
+    from reachboom_gym.backends.dynamixel.budget import cycle_bytes, health_bytes
+
+    s0 = emulator.stats()
+    bus.sync_write("Goal_Velocity", {1: 0, 2: 0, 3: 0})
+    bus.sync_read(STATE)
+    s1 = emulator.stats()
+    bus.sync_read(("Torque_Enable", "LED", "Hardware_Error_Status"))
+    bus.sync_read(("Bus_Watchdog",))
+    s2 = emulator.stats()
+    wire = {
+        k: (s1[f"bytes_{k}"] - s0[f"bytes_{k}"], s2[f"bytes_{k}"] - s1[f"bytes_{k}"]) for k in ("in", "out")
+    }
+    assert wire["in"][0] + wire["out"][0] == cycle_bytes() == 109
+    assert wire["in"][1] + wire["out"][1] == health_bytes() == 124
