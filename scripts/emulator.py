@@ -44,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
             print("motors: three at factory defaults (all ID 1, 57600 baud)", flush=True)
         else:
             print(f"motors {list(cfg.ids)} at {cfg.baudrate} baud; q0 = {list(args.q0)}", flush=True)
+            print(f"e.g.: python scripts/run_hardware.py --port {port} --home --policy mpc", flush=True)
 
     motors = FACTORY_MOTORS if args.factory else None
     stats = serve(cfg, None, args.model_timing, args.q0, args.duration, ready, motors)

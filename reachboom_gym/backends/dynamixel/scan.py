@@ -48,22 +48,27 @@ class MotorInfo:
         return MODEL_NAMES.get(self.model, f"model {self.model}")
 
 
-def scan_ids(bus: MotorBus, ids: tuple[int, ...] | list[int]) -> dict[int, str]:
+def scan_ids(bus: MotorBus, ids: tuple[int, ...] | list[int], tries: int = 2) -> dict[int, str]:
     """Unicast PING of ``ids`` at the bus's present baud rate: {id: "ok" | "collision"} of those that answer.
 
-    A corrupt reply is what two motors sharing an ID give.
+    Each ID gets up to ``tries`` pings (a reply lost to a busy host is not a missing motor); replies
+    that are corrupt every time are what two motors sharing an ID give.
     """
     out: dict[int, str] = {}
     for i in ids:
-        bus.recover()
-        try:
-            bus.ping(i)
-            out[i] = "ok"
-        except BusError as e:
-            if e.kind == "port":
-                raise
-            if e.kind == "corrupt":
-                out[i] = "collision"
+        corrupt = False
+        for _ in range(tries):
+            bus.recover()
+            try:
+                bus.ping(i)
+                out[i] = "ok"
+                break
+            except BusError as e:
+                if e.kind == "port":
+                    raise
+                corrupt |= e.kind == "corrupt"
+        if i not in out and corrupt:
+            out[i] = "collision"
     return out
 
 
