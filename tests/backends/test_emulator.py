@@ -114,7 +114,7 @@ def test_profile_acceleration_ramps_velocity(bus: MotorBus, emulator: EmulatorPr
 def test_present_load_shows_gravity(hw_config: DynamixelConfig) -> None:
     q = np.array([0.0, 0.6, 0.8])  # boom tilted: theta2 must hold the gravity moment
     with EmulatorProcess(hw_config, q0=q) as emu:
-        b = MotorBus(emu.port, 57600, hw_config.ids, 50.0)  # no retries: see the bus fixture
+        b = MotorBus(emu.port, hw_config.baudrate, hw_config.ids, 50.0)  # no retries: see the bus fixture
         b.open()
         for i in (1, 2, 3):
             b.write("Operating_Mode", i, 1)
@@ -153,6 +153,74 @@ def test_bus_watchdog_stops_a_silent_host(bus: MotorBus, emulator: EmulatorProce
         bus.write("Goal_Velocity", 1, 10)  # goal values are read-only until cleared
     bus.write("Bus_Watchdog", 1, 0)
     bus.write("Goal_Velocity", 1, 10)
+
+
+def test_tripped_watchdog_keeps_goal_refuses_writes_until_zero(
+    bus: MotorBus, emulator: EmulatorProcess
+) -> None:
+    """e-Manual Bus Watchdog(98): a trip stops the motor at once and reads -1; goal values refuse writes
+    (Data Range Error) until 0 is written; the Goal Velocity register keeps its value, so after the
+    clear the motor follows it again unless the host writes a new one."""
+    bus.write("Operating_Mode", 1, 1)
+    bus.write("Torque_Enable", 1, 1)
+    bus.write("Goal_Velocity", 1, 60)
+    bus.write("Bus_Watchdog", 1, 5)  # 100 ms
+    time.sleep(0.4)
+    assert emulator.register(1, "Bus_Watchdog") == -1 and bus.read("Present_Velocity", 1) == 0
+    assert bus.read("Goal_Velocity", 1) == 60
+    bus.write("Bus_Watchdog", 1, 10)  # only 0 clears the error
+    assert bus.read("Bus_Watchdog", 1) == -1
+    with pytest.raises(BusError, match="out of range"):
+        bus.write("Goal_Velocity", 1, 0)
+    bus.write("Bus_Watchdog", 1, 0)
+    time.sleep(0.3)
+    assert bus.read("Present_Velocity", 1) > 30  # the old goal again: the host must write a new one
+    bus.write("Goal_Velocity", 1, 0)
+
+
+def test_baud_rate_id_and_collisions(emulator_factory: EmulatorProcess) -> None:
+    """Motors answer only at their own Baud Rate(8); an ID(7)/Baud Rate(8) write answers from the old ID
+    at the old rate, then takes effect; motors sharing an ID collide; EEPROM survives a reboot."""
+    emu = emulator_factory
+    at_1m = MotorBus(emu.port, 1_000_000, (1,), latency_ms=20.0)
+    at_1m.open()
+    with pytest.raises(BusError) as e:
+        at_1m.ping(1)
+    assert e.value.kind == "timeout"  # factory motors listen at 57600
+    at_1m.close()
+    b = MotorBus(emu.port, 57600, (1,), latency_ms=20.0)
+    b.open()
+    try:
+        with pytest.raises(BusError) as e:
+            b.ping(1)
+        assert e.value.kind in ("corrupt", "timeout")  # three motors at ID 1 answer at once
+        emu.connect([2])
+        assert b.ping(1) == 1060
+        b.write("Homing_Offset", 1, 1000)
+        present = b.read("Present_Position", 1)
+        b.write("ID", 1, 9)
+        assert b.ping(9) == 1060 and emu.motor_register(2, "ID") == 9
+        b.write("Baud_Rate", 9, 3)
+        with pytest.raises(BusError):
+            b.ping(9)
+        b.set_baudrate(1_000_000)
+        assert b.ping(9) == 1060
+        b.reboot(9)
+        time.sleep(0.05)
+        assert b.ping(9) == 1060  # ID and baud rate are EEPROM: kept
+        assert b.read("Homing_Offset", 9) == 1000  # EEPROM too; the turn count is lost:
+        after = b.read("Present_Position", 9) - 1000
+        assert 0 <= after < 4096 and after == (present - 1000) % 4096
+    finally:
+        b.close()
+    s = emu.stats()
+    assert s["collisions"] >= 1 and s["unheard"] >= 2
+
+
+def test_homing_offset_shifts_present_position(bus: MotorBus, emulator: EmulatorProcess) -> None:
+    before = bus.read("Present_Position", 2)
+    bus.write("Homing_Offset", 2, -500)
+    assert bus.read("Present_Position", 2) == before - 500  # Present = Actual + Homing Offset
 
 
 def test_overload_latches_alert(bus: MotorBus, emulator: EmulatorProcess) -> None:
@@ -268,3 +336,21 @@ def test_bytes_per_cycle_matches_the_wire(bus: MotorBus, emulator: EmulatorProce
     b = bytes_per_cycle()
     assert (after["bytes_in"] - before["bytes_in"]) == 10 * (b["sync_write"] + b["sync_read"])
     assert (after["bytes_out"] - before["bytes_out"]) == 10 * b["replies"]
+
+
+def test_budget_counts_the_bytes_the_emulator_sees(bus: MotorBus, emulator: EmulatorProcess) -> None:
+    """The bus budget's cycle and health-check byte counts are what crosses the wire."""
+    from reachboom_gym.backends.dynamixel.budget import cycle_bytes, health_bytes
+
+    s0 = emulator.stats()
+    bus.sync_write("Goal_Velocity", {1: 0, 2: 0, 3: 0})
+    bus.sync_read(STATE)
+    s1 = emulator.stats()
+    bus.sync_read(("Torque_Enable", "LED", "Hardware_Error_Status"))
+    bus.sync_read(("Bus_Watchdog",))
+    s2 = emulator.stats()
+    wire = {
+        k: (s1[f"bytes_{k}"] - s0[f"bytes_{k}"], s2[f"bytes_{k}"] - s1[f"bytes_{k}"]) for k in ("in", "out")
+    }
+    assert wire["in"][0] + wire["out"][0] == cycle_bytes() == 109
+    assert wire["in"][1] + wire["out"][1] == health_bytes() == 124
