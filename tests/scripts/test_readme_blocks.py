@@ -8,12 +8,14 @@
 - ``bash`` blocks run command by command (one per line; ``#`` comments dropped, ``\\`` continuations
   joined), each with ``bash -c`` in the copy. Two parts are skipped, and only these: the
   ``pip install -e ".[all]" &&`` prefix of the Quickstart lines (the suite runs in an environment that
-  has the install; the command after ``&&`` still runs), and ``python -m pytest`` (the suite itself).
+  has the install; the command after ``&&`` still runs), a bare ``pip install -e ".[extra]"`` line (likewise),
+  and ``python -m pytest`` (the suite itself).
 - Hardware: ``--emulate`` commands run as printed; a ``--port /dev/ttyUSB0`` command (the real boom) runs
   against a freshly started emulator (``python scripts/emulator.py``), whose pseudo-terminal replaces the
   device name.
 
-No script here honours ``REACHBOOM_BUDGET``; the README's commands are already small, and run as printed.
+No script honours ``REACHBOOM_BUDGET``: the README's commands run as printed (the hardware block's 13
+real-time trials take a few minutes, hence its ``slow`` mark).
 """
 
 from __future__ import annotations
@@ -33,15 +35,9 @@ ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
 REAL_PORT = "/dev/ttyUSB0"
 INSTALL = re.compile(r"^pip install -e \"\.\[all\]\" && ")
+PIP_EXTRA = re.compile(r"^pip install -e \"\.\[\w+\]\"\s*(#.*)?$")
 FENCE = re.compile(r"^```(?P<lang>\w*)\s*$")
 
-#: Blocks whose commands need another branch's change (merged by the coordinator): block id -> reason.
-#: The mark is strict, so a block that starts passing fails until its entry is removed.
-PENDING = {
-    "3-closed-loop-mpc-on-the-emulator-then-on-the-real-boom": (
-        "run_hardware.py has no --episodes until the hardware branch lands"
-    ),
-}
 #: Blocks that take more than 30 s (real-time episodes on the emulator).
 SLOW = {"3-closed-loop-mpc-on-the-emulator-then-on-the-real-boom"}
 
@@ -82,8 +78,6 @@ def bash_commands(code: str) -> list[str]:
 def _params() -> Iterator[object]:
     for block_id, lang, code in readme_blocks(README.read_text()):
         marks: list[pytest.MarkDecorator] = []
-        if block_id in PENDING:
-            marks.append(pytest.mark.xfail(reason=PENDING[block_id], strict=True))
         if block_id in SLOW:
             marks.append(pytest.mark.slow)
         yield pytest.param(lang, code, id=block_id, marks=marks)
@@ -166,6 +160,8 @@ def _commands(lang: str, code: str) -> list[str]:
         cmd = INSTALL.sub("", cmd)
         if shlex.split(cmd, comments=True) == ["python", "-m", "pytest"]:
             continue  # the suite itself
+        if PIP_EXTRA.match(cmd):
+            continue  # an extra's install: the suite's environment has every extra
         cmds.append(cmd)
     return cmds
 
@@ -175,7 +171,7 @@ def test_readme_blocks_are_found() -> None:
     langs = [lang for _, lang, _ in blocks]
     assert "python" in langs and "bash" in langs
     assert len({b for b, _, _ in blocks}) == len(blocks)
-    assert set(PENDING) | SLOW <= {b for b, _, _ in blocks}
+    assert SLOW <= {b for b, _, _ in blocks}
 
 
 def test_bash_commands_join_continuations_and_drop_comments() -> None:

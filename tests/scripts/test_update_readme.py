@@ -25,8 +25,6 @@ from update_readme import (  # noqa: E402
 
 #: Pages the README links that another branch brings (merged by the coordinator). Empty this once they
 #: exist: ``test_pending_pages_are_still_missing`` fails as soon as one does.
-PENDING_PAGES = ("docs/hardware.md",)
-
 #: The results blocks each page must carry (the generated evidence, moved out of the README).
 PAGE_BLOCKS = {
     "README.md": ["demo/demo"],
@@ -73,20 +71,13 @@ def test_h1_headings_ignore_code_blocks() -> None:
 
 def test_pages_are_in_sync_with_generated_results() -> None:
     """``--check`` on the real pages: fresh, one ``#`` heading each, fragments without ``#`` headings,
-    every relative link resolves (but the pending pages, see :data:`PENDING_PAGES`)."""
+    every relative link resolves."""
     out = subprocess.run(
         [sys.executable, "scripts/update_readme.py", "--check"], cwd=ROOT, capture_output=True, text=True
     )
     errors = [ln for ln in out.stderr.splitlines() if ln.strip()]
-    pending = [e for e in errors if any(e.endswith(f"broken link {p!r}") for p in PENDING_PAGES)]
-    assert errors == pending, out.stderr
-    assert "out of date" not in out.stderr
-    assert out.returncode == (1 if pending else 0), out.stderr
-
-
-def test_pending_pages_are_still_missing() -> None:
-    """Once a pending page lands, remove it from :data:`PENDING_PAGES` (this test then guards nothing)."""
-    assert [p for p in PENDING_PAGES if (ROOT / p).exists()] == []
+    assert errors == [], out.stderr
+    assert out.returncode == 0, out.stdout
 
 
 @pytest.mark.parametrize("page", sorted(PAGE_BLOCKS))
