@@ -25,6 +25,7 @@ env from user keyword arguments). Library code that needs an optional dependency
 
 from __future__ import annotations
 
+import argparse
 import functools
 import importlib
 import os
@@ -93,10 +94,34 @@ def _prog() -> str:
     return Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "reachboom"
 
 
+def error_line(prog: str | None, message: object) -> int:
+    """Print ``<prog>: error: <message>`` (whitespace folded onto one line) to stderr; return 2.
+
+    For a ``main`` that returns its exit status (``return error_line(PROG, exc)``).
+    """
+    print(f"{prog or _prog()}: error: {' '.join(str(message).split())}", file=sys.stderr)
+    return USAGE_EXIT
+
+
 def fail(message: str, prog: str | None = None) -> NoReturn:
     """Print ``<prog>: error: <message>`` (whitespace folded onto one line) to stderr and exit 2."""
-    print(f"{prog or _prog()}: error: {' '.join(str(message).split())}", file=sys.stderr)
-    raise SystemExit(USAGE_EXIT)
+    raise SystemExit(error_line(prog, message))
+
+
+def missing_extra(prog: str | None, exc: ModuleNotFoundError) -> int:
+    """:func:`error_line` for a missing optional dependency (its ``pip install`` named); re-raises ``exc``
+    when the missing module is not an optional dependency (a broken install is not a usage error)."""
+    message = _message(exc)
+    if message is None:
+        raise exc
+    return error_line(prog, message)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line (``prog: error: ... (see --help)``), exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(USAGE_EXIT, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def _message(exc: BaseException) -> str | None:

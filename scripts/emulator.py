@@ -9,10 +9,10 @@ leave the factory (all ID 1, 57600 baud), for ``scripts/setup_motors.py``. Ctrl-
 
 from __future__ import annotations
 
-from reachboom_gym.backends.dynamixel.cli import OneLineParser, fail
 from reachboom_gym.backends.dynamixel.config import DynamixelConfig, prototype_config_path
 from reachboom_gym.backends.emulator.bus import FACTORY_MOTORS
 from reachboom_gym.backends.emulator.server import serve
+from reachboom_gym.cli import OneLineParser, error_line
 
 PROG = "emulator.py"
 
@@ -32,11 +32,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = ap.parse_args(argv)
     if args.duration is not None and not args.duration > 0:
-        return fail(PROG, f"--duration must be > 0 s, got {args.duration!r}")
+        return error_line(PROG, f"--duration must be > 0 s, got {args.duration!r}")
     try:
         cfg = DynamixelConfig.from_toml(args.config)
     except ValueError as e:
-        return fail(PROG, e)
+        return error_line(PROG, e)
 
     def ready(port: str) -> None:
         print(f"emulator port: {port}", flush=True)

@@ -15,7 +15,7 @@ import numpy as np
 
 from policies.open_loop import OpenLoopPolicy
 from policies.scp import ScpConfig, SCPPlanner
-from reachboom_gym.backends.dynamixel.cli import OneLineParser, fail, missing_hardware_extra
+from reachboom_gym.cli import OneLineParser, error_line, missing_extra
 from reachboom_gym.config import ROCK_GRASP_GOAL, ROCK_GRASP_INIT
 from reachboom_gym.model import inverse_kinematics
 
@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
             save_plan_csv,
         )
     except ModuleNotFoundError as e:
-        return missing_hardware_extra(PROG, e)
+        return missing_extra(PROG, e)
     ap = OneLineParser(prog=PROG, description=__doc__.splitlines()[0])
     add_hardware_args(ap)
     ap.add_argument("--horizon", type=float, default=10.0, help="plan duration, s (paper: 10)")
@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "play_plan.csv"
     if not args.horizon > 0 or args.extra_steps < 0:
-        return fail(
+        return error_line(
             PROG,
             f"--horizon must be > 0 s and --extra-steps >= 0, got {args.horizon!r}, {args.extra_steps!r}",
         )
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             _, env = cli_hardware_env(stack, args, log, integrate_from="reference")
         except (ValueError, HardwareError) as e:
-            return fail(PROG, e)
+            return error_line(PROG, e)
         n = int(round(args.horizon / args.dt))
         planner = SCPPlanner(ScpConfig.from_env_config(env.unwrapped.config, N=n))
         q0, qg = (

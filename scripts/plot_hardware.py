@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reachboom_gym.backends.dynamixel.cli import OneLineParser, fail
 from reachboom_gym.backends.dynamixel.plots import plot_hardware, plot_timing
 from reachboom_gym.backends.dynamixel.runner import read_log, summarize_log
+from reachboom_gym.cli import OneLineParser, error_line
 
 PROG = "plot_hardware.py"
 
@@ -24,12 +24,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     for name, path in (("log", args.log), ("--plan", args.plan)):
         if path is not None and not path.is_file():
-            return fail(PROG, f"{name} {str(path)!r} not found")
+            return error_line(PROG, f"{name} {str(path)!r} not found")
     out = args.out or args.log.with_suffix(".png")
     try:
         png = plot_hardware(args.log, out, args.plan)
     except (ValueError, KeyError) as e:
-        return fail(PROG, f"{args.log} is not a backend log with control-loop samples: {e}")
+        return error_line(PROG, f"{args.log} is not a backend log with control-loop samples: {e}")
     log = read_log(args.log)
     print(f"{'samples':>8} {'duration [s]':>13} {'max |load| [%]':>15}")
     loads = max(abs(log[f"load_{k}"]).max() for k in range(3))

@@ -145,7 +145,7 @@ def _write_outputs(args: argparse.Namespace, rows: list[dict[str, Any]], log: Pa
 
 
 def main(argv: list[str] | None = None) -> int:
-    from reachboom_gym.backends.dynamixel.cli import OneLineParser
+    from reachboom_gym.cli import OneLineParser
 
     ap = OneLineParser(prog=PROG, description=__doc__.splitlines()[0])
     try:
@@ -153,10 +153,10 @@ def main(argv: list[str] | None = None) -> int:
         from reachboom_gym.backends.dynamixel.backend import HardwareError
         from reachboom_gym.backends.dynamixel.runner import add_hardware_args, cli_hardware_env
     except ModuleNotFoundError as e:
-        from reachboom_gym.backends.dynamixel.cli import missing_hardware_extra
+        from reachboom_gym.cli import missing_extra
 
-        return missing_hardware_extra(PROG, e)
-    from reachboom_gym.backends.dynamixel.cli import fail
+        return missing_extra(PROG, e)
+    from reachboom_gym.cli import error_line
 
     add_hardware_args(ap)
     ap.add_argument("--policy", default="mpc", choices=policy_names())
@@ -171,9 +171,9 @@ def main(argv: list[str] | None = None) -> int:
             cfg, env = cli_hardware_env(stack, args, log)
             policy = make_policy(args.policy, env)
         except (ValueError, HardwareError) as e:
-            return fail(PROG, e)
+            return error_line(PROG, e)
         except RuntimeError as e:  # the emulator did not start
-            return fail(PROG, e)
+            return error_line(PROG, e)
         _latency_note(None if args.emulate else cfg.port if args.port is None else args.port)
         rows = _trials(args, env, policy)
     trials_csv = _write_outputs(args, rows, log, 1.0 / cfg.rate_hz)

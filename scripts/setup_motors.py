@@ -33,8 +33,8 @@ SUGGESTED_RATE_HZ = 50.0
 
 
 def _parser() -> argparse.ArgumentParser:
-    from reachboom_gym.backends.dynamixel.cli import OneLineParser
     from reachboom_gym.backends.dynamixel.config import prototype_config_path
+    from reachboom_gym.cli import OneLineParser
 
     ap = OneLineParser(prog=PROG, description=__doc__.splitlines()[0])
     ap.add_argument("--port", required=True, help="serial device of the USB adapter, e.g. /dev/ttyUSB0")
@@ -270,23 +270,24 @@ def main(argv: list[str] | None = None) -> int:
         from reachboom_gym.backends.dynamixel.bus import BusError, MotorBus
         from reachboom_gym.backends.dynamixel.config import DynamixelConfig
     except ModuleNotFoundError as e:
-        from reachboom_gym.backends.dynamixel.cli import missing_hardware_extra
+        from reachboom_gym.cli import missing_extra
 
-        return missing_hardware_extra(PROG, e)
-    from reachboom_gym.backends.dynamixel.cli import fail
+        return missing_extra(PROG, e)
+    from reachboom_gym.cli import error_line
 
     args = _parser().parse_args(argv)
     try:
         cfg = DynamixelConfig.from_toml(args.config)
     except ValueError as e:
-        return fail(PROG, e)
+        return error_line(PROG, e)
     if args.command == "latency":
         return _latency(args, args.ms)
     bus = MotorBus(args.port, cfg.baudrate, cfg.ids, latency_ms=min(cfg.latency_timer_ms, 16.0))
     try:
         bus.open()
     except BusError as e:
-        return fail(PROG, f"{e}; pass the adapter's device with --port (ls /dev/ttyUSB* /dev/serial/by-id/*)")
+        hint = "pass the adapter's device with --port (ls /dev/ttyUSB* /dev/serial/by-id/*)"
+        return error_line(PROG, f"{e}; {hint}")
     try:
         if args.command == "scan":
             return _scan(bus, cfg)
@@ -294,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
             return _set_id(bus, args.old, args.new, args.baud)
         return _configure(bus, cfg, args)
     except (BusError, HardwareError, ValueError) as e:
-        return fail(PROG, e)
+        return error_line(PROG, e)
     finally:
         bus.close()
 
