@@ -109,9 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--docs", action="store_true", help="write docs/results/robustness*.{json,md} and docs/figures/*.png"
     )
-    ap.add_argument(
-        "--out-dir", type=Path, default=None, help=f"robustness.json and .md (default {OUT_DIR})"
-    )
+    ap.add_argument("--out-dir", type=Path, default=None, help=f"robustness.json and .md (default {OUT_DIR})")
     ap.add_argument(
         "--cells", type=Path, default=None, help="JSONL of cells (default <out-dir>/robustness_cells.jsonl)"
     )

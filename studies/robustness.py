@@ -1,31 +1,33 @@
-"""The robustness study: policies x perturbation levels x a seeded goal suite, as a resumable sweep.
+"""The robustness study: policies x perturbations x a seeded goal suite, as a resumable sweep.
 
 >>> from studies.robustness import StudyConfig, run_study                            # doctest: +SKIP
 >>> study = run_study(StudyConfig(), "docs/results/robustness_cells.jsonl")
 >>> study.write("docs/results/robustness.json", "docs/results/robustness.md", "docs/figures")
 
-One *cell* is (policy, perturbation, level): the policy runs the whole goal suite on
-``reachboom_gym.perturbations.make_env(perturbation, level, seed)`` (level 0: the shared ``nominal``
-cell). Cells run through :func:`studies.sweep.run_sweep` (local processes by default, Ray when given
-an address), each written to the JSONL file as it finishes, so an interrupted study resumes.
+One *cell* is a policy on one perturbed env: (policy, perturbation, level) of the envelope (the
+``default`` grid, level 0 the shared ``nominal`` cell) or the breaking-point ``stress`` grid, or
+(policy, combination) of the ``combined`` grid, several envelope levels at once
+(``reachboom_gym.perturbations.make_env([(name, level), ...])``). The policy runs the whole goal
+suite there. Cells run through :func:`studies.sweep.run_sweep` (local processes by default, Ray when
+given an address), each written to the JSONL file as it finishes, so an interrupted study resumes.
 
-Per cell, besides the evaluation harness's metrics (:func:`policies.evaluation.summarize`: success
-rate, final error, time to goal, effort, peak |u|, actuator-limit violation steps, constraint-violation
-steps, compute time):
+Per cell, besides the evaluation harness's metrics (:func:`policies.evaluation.summarize`), the study
+judges every step on the plant's *true* state (:class:`TrueStateRecorder`), whatever the policy
+observed:
 
-- ``failure_rate``: the safety-gym style cost rate, the fraction of episodes with any violation (a
-  requested action beyond the actuator limit, or a step the env flags: any constraint g > 0 on the
-  true state: joint range, joint speed);
-- ``range_violation_episodes`` / ``speed_violation_episodes`` / ``peak_speed_ratio`` /
-  ``true_violation_steps``: the same on the plant's true state by kind (:class:`TrueStateRecorder`);
-- ``limit_violation_episodes``: episodes with any requested action beyond the actuator limit;
-- ``cvar_final_error``: CVaR at ``cvar_alpha`` of the final end-effector error, the mean of the worst
-  ceil(alpha * n) episodes (m).
+- violations by kind: *actuator* (a requested action beyond the actuator limit), *range* (a joint at
+  a hard stop, or beyond its range), *speed* (a joint rate beyond its speed limit qd_max) and *speed
+  demand* (accel model: a command asking for |qd + u dt| > qd_max, which the motor would saturate);
+  ``failure_rate`` is the share of episodes with any of them (the safety-gym cost rate);
+- whether each episode was winnable at all (:func:`episode_bounds`);
+- ``cvar_final_error``: CVaR at ``cvar_alpha`` of the final end-effector error (m).
+
+The target (:func:`meets_target`) is >= 95 % success and zero violations of any kind, per cell.
+The report is data + one renderer: the study's rows go through :func:`studies.report.markdown_table`.
 
 Policies are registered names (:mod:`policies.registry`) or ``learned:PATH`` (a model file or folder,
-or a shipped model's name such as ``learned:ppo``, loaded by ``policies.learned.LearnedPolicy.load``;
-that module comes with the learned-policies work). Adding a policy to a finished study and running it
-again computes only the new policy's cells.
+or a shipped model's name such as ``learned:ppo``, loaded by ``policies.learned.LearnedPolicy.load``).
+Adding a policy to a finished study and running it again computes only the new policy's cells.
 """
 
 from __future__ import annotations
@@ -45,15 +47,14 @@ from policies.base import FloatArray
 from policies.evaluation import EpisodeRecord, random_suite, run_episode, summarize
 from reachboom_gym.config import split_observation
 from reachboom_gym.plotting import save_figure
+from studies.report import Column, markdown_table, pivot
 from studies.sweep import run_sweep
 
-#: The default study's policies: open-loop SCP, SCP-MPC (plain, with the joint-speed limits, with the
-#: velocity-innovation offset-free option, behind the Kalman filter alone, and ``mpc_robust``: behind
-#: the delay-identifying filter bank with speed-cap identification and the estimated disturbance
-#: compensated, see :data:`MPC_NOTES`), PD (the paper's, unsaturated) and PD
-#: saturated at the actuator limits, and the shipped learned policies (the MPC distilled into a network,
-#: and PPO).
-DEFAULT_POLICIES = (
+#: The one place that names the study's policies, in report order: open-loop SCP, the SCP-MPC variants
+#: (see :data:`MPC_NOTES`), PD (the paper's, unsaturated) and PD saturated at the actuator limits, and
+#: the shipped learned policies. Registered names the registry does not have (any more) are left out
+#: (:func:`study_policies`), so the study follows the registry's SCP-MPC variants.
+STUDY_POLICIES = (
     "scp",
     "mpc",
     "mpc_speed_limited",
@@ -66,6 +67,18 @@ DEFAULT_POLICIES = (
     "learned:distilled_mpc",
     "learned:ppo",
 )
+
+
+def study_policies(candidates: Sequence[str] = STUDY_POLICIES) -> tuple[str, ...]:
+    """``candidates`` without the registered names the registry lacks (``learned:`` specs are kept)."""
+    from policies.registry import policy_names
+
+    have = set(policy_names())
+    return tuple(p for p in candidates if p.startswith("learned:") or p in have)
+
+
+#: The default study's policies (:data:`STUDY_POLICIES` as registered).
+DEFAULT_POLICIES = study_policies()
 #: What each SCP-MPC variant of the study is, for the report (the variants are registered in
 #: :mod:`policies.registry`; the estimator is :mod:`policies.estimation`).
 MPC_NOTES: dict[str, str] = {
@@ -90,11 +103,20 @@ MPC_NOTES: dict[str, str] = {
     "safety table below; the study judges the boom's true length rate, which hysteresis can push past the "
     "deployer's, and noisy rate readings make it brake or speed up on noise)",
 }
-#: The policies run on the breaking-point (stress) grid: the SCP-MPC variants the target is about.
-DEFAULT_STRESS_POLICIES = ("mpc", "mpc_offset_free", "mpc_kf", "mpc_robust", "mpc_robust_speed_limited")
+#: The policies run on the breaking-point (stress) grid: the study's SCP-MPC variants.
+DEFAULT_STRESS_POLICIES = tuple(p for p in DEFAULT_POLICIES if p.startswith("mpc"))
 #: The env of the study (the accel model; gravity only matters to the torque-plant perturbations, and
 #: ReachBot is a Mars-cave robot: on Earth the XL430s cannot hold much of the goal region).
 DEFAULT_ENV_KWARGS: dict[str, Any] = {"gravity": "mars"}
+#: The combined grid: envelope levels at once, each combination a cell. The bus's one-period delay with
+#: a mid-grade joint estimate on a boom whose mass is off by the issue's 30 %; a quarter of the actuator
+#: limit lost to friction while the end effector takes the largest envelope push; the prototype's
+#: hysteresis on a plant whose gravity load is 30 % above the model's.
+DEFAULT_COMBINED: tuple[tuple[tuple[str, float], ...], ...] = (
+    (("delay", 1.0), ("sensor_noise", 0.003), ("param_mismatch", 0.3)),
+    (("friction", 0.25), ("push", 0.012)),
+    (("hysteresis", 1.0), ("gravity_mismatch", 0.3)),
+)
 
 
 def default_stress_policies(policies: Sequence[str]) -> tuple[str, ...]:
@@ -102,16 +124,20 @@ def default_stress_policies(policies: Sequence[str]) -> tuple[str, ...]:
     return tuple(p for p in DEFAULT_STRESS_POLICIES if p in policies)
 
 
-#: The issue's target per envelope cell: at least this success rate, and no actuator-limit violation.
+#: The target per cell: at least this success rate, and zero violations of any kind.
 TARGET_SUCCESS = 0.95
 
 
 def meets_target(row: Mapping[str, Any], winnable_only: bool = False) -> bool:
-    """Whether a cell's metrics ``row`` meet the target (>= :data:`TARGET_SUCCESS` success and zero
-    actuator-limit violation steps); ``winnable_only`` counts only episodes some admissible input could
-    have won (``success_rate_recoverable``, where the study judged it)."""
-    rate = row.get("success_rate_recoverable", row["success_rate"]) if winnable_only else row["success_rate"]
-    return bool(rate >= TARGET_SUCCESS and row["limit_violation_steps"] == 0)
+    """Whether a cell's metrics ``row`` meet the target: >= :data:`TARGET_SUCCESS` success and no
+    episode with a violation of any kind (``failure_rate`` 0: actuator, range, speed, speed demand,
+    judged on the true state). ``winnable_only`` counts only the episodes some admissible input could
+    have won without a violation (:func:`episode_bounds`, where the study judged it)."""
+    success, failures = row["success_rate"], row["failure_rate"]
+    if winnable_only:
+        success = row.get("success_rate_recoverable", success)
+        failures = row.get("failure_rate_recoverable", failures)
+    return bool(success >= TARGET_SUCCESS and failures == 0)
 
 
 def default_grid() -> dict[str, tuple[float, ...]]:
@@ -128,6 +154,13 @@ def stress_grid() -> dict[str, tuple[float, ...]]:
     return {name: p.stress_levels for name, p in PERTURBATIONS.items() if p.stress_levels}
 
 
+def combination_label(parts: Sequence[Sequence[Any]]) -> str:
+    """A combined cell's name: its spec in the command line's syntax, ``delay=1,sensor_noise=0.003``."""
+    from reachboom_gym.perturbations import format_perturbations
+
+    return format_perturbations([(str(n), float(lv)) for n, lv in parts])
+
+
 @dataclass(frozen=True)
 class StudyConfig:
     """What the study runs.
@@ -137,6 +170,8 @@ class StudyConfig:
         grid: perturbation name -> levels (a nominal level-0 cell per policy is always added).
         stress_grid: perturbation name -> breaking-point levels, run for ``stress_policies`` only.
         stress_policies: policy specs of the stress grid; None: :func:`default_stress_policies`.
+        combined: combinations of (name, level), each a cell per policy (at least two perturbations,
+            of different stages: :func:`reachboom_gym.perturbations.resolve_perturbations`).
         goals: size of the seeded goal suite (reset seeds goal_seed .. goal_seed + goals - 1).
         goal_seed: first reset seed.
         perturbation_seed: base seed of the perturbations' random parts.
@@ -149,6 +184,7 @@ class StudyConfig:
     grid: Mapping[str, tuple[float, ...]] = field(default_factory=default_grid)
     stress_grid: Mapping[str, tuple[float, ...]] = field(default_factory=stress_grid)
     stress_policies: tuple[str, ...] | None = None
+    combined: tuple[tuple[tuple[str, float], ...], ...] = DEFAULT_COMBINED
     goals: int = 20
     goal_seed: int = 0
     perturbation_seed: int = 0
@@ -157,7 +193,7 @@ class StudyConfig:
     cvar_alpha: float = 0.1
 
     def __post_init__(self) -> None:
-        from reachboom_gym.perturbations import get_perturbation
+        from reachboom_gym.perturbations import get_perturbation, resolve_perturbations
 
         if not self.policies:
             raise ValueError("give at least one policy")
@@ -176,12 +212,25 @@ class StudyConfig:
             both = sorted(set(map(float, levels)) & set(map(float, self.grid.get(name, ()))))
             if both:
                 raise ValueError(f"{name} levels {both} are in both the grid and the stress grid")
+        combos = tuple(tuple((str(n), float(lv)) for n, lv in c) for c in self.combined)
+        for c in combos:
+            if len(resolve_perturbations(c)) < 2:
+                raise ValueError(
+                    f"a combined cell needs at least two perturbations at nonzero levels, got {c!r} (a "
+                    "single one belongs in the grid)"
+                )
+        labels = [combination_label(c) for c in combos]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"combined cells repeat: {labels}")
+        object.__setattr__(self, "combined", combos)
 
     def cells(self) -> list[dict[str, Any]]:
         """The sweep's cells: for each policy, the nominal cell then every (perturbation, level) of the
-        grid (``"grid": "default"``); then the stress grid's for each stress policy (``"stress"``).
-        A revised policy's cells carry its ``policy_version`` (:data:`policies.registry.POLICY_VERSIONS`),
-        so its key changes with it and a resumed study recomputes it."""
+        grid (``"grid": "default"``) and every combination (``"combined"``, its ``perturbation`` the
+        label of :func:`combination_label` and its parts in ``perturbations``); then the stress grid's
+        for each stress policy (``"stress"``). A revised policy's cells carry its ``policy_version``
+        (:data:`policies.registry.POLICY_VERSIONS`), so its key changes with it and a resumed study
+        recomputes it."""
         common = {
             "goals": int(self.goals),
             "goal_seed": int(self.goal_seed),
@@ -194,24 +243,30 @@ class StudyConfig:
 
         def tagged(pol: str, cell: dict[str, Any]) -> dict[str, Any]:
             v = policy_version(pol)
-            return {**cell, **common, **({"policy_version": v} if v is not None else {})}
+            return {"policy": pol, **cell, **common, **({"policy_version": v} if v is not None else {})}
+
+        def single(pol: str, grid: Mapping[str, Sequence[float]], kind: str) -> list[dict[str, Any]]:
+            return [
+                tagged(pol, {"perturbation": name, "level": float(lv), "grid": kind})
+                for name, levels in grid.items()
+                for lv in levels
+                if float(lv) != 0.0
+            ]
 
         out = []
         for pol in self.policies:
-            out.append(
-                tagged(pol, {"policy": pol, "perturbation": "nominal", "level": 0.0, "grid": "default"})
-            )
-            for name, levels in self.grid.items():
-                for lv in levels:
-                    if float(lv) != 0.0:
-                        cell = {"policy": pol, "perturbation": name, "level": float(lv), "grid": "default"}
-                        out.append(tagged(pol, cell))
+            out.append(tagged(pol, {"perturbation": "nominal", "level": 0.0, "grid": "default"}))
+            out += single(pol, self.grid, "default")
+            for c in self.combined:
+                parts = [[n, lv] for n, lv in c]
+                out.append(
+                    tagged(
+                        pol,
+                        {"perturbation": combination_label(c), "perturbations": parts, "grid": "combined"},
+                    )
+                )
         for pol in self.stress_policies or ():
-            for name, levels in self.stress_grid.items():
-                for lv in levels:
-                    if float(lv) != 0.0:
-                        cell = {"policy": pol, "perturbation": name, "level": float(lv), "grid": "stress"}
-                        out.append(tagged(pol, cell))
+            out += single(pol, self.stress_grid, "stress")
         return out
 
 
@@ -241,81 +296,188 @@ def cvar(values: Sequence[float], alpha: float) -> float:
     return float(np.mean(v[:k]))
 
 
+def _contact(info: Mapping[str, Any]) -> FloatArray:
+    """The step's stop contacts (3,) -1/0/+1: the env's ``info["contact"]``, else its backend's."""
+    c = info.get("contact")
+    if c is None:
+        c = (info.get("backend") or {}).get("contact")
+    return np.zeros(3) if c is None else np.asarray(c, dtype=float).reshape(3)
+
+
 class TrueStateRecorder(gym.Wrapper[Any, Any, Any, Any]):
-    """Records the plant's *true* state and the env's own violation flag, whatever the policy observes.
+    """Records the plant's *true* state, the applied actions, the stop contacts and the env's own
+    violation flag, whatever the policy observes.
 
     Sensor perturbations change the observations (and so the harness's trajectories, which are built
-    from them); the study judges safety on ``env.unwrapped.state`` and ``info["violation"]`` instead.
-    ``states`` is (T+1, 6) of the current episode, ``violation_steps`` its count of flagged steps.
+    from them); the study judges safety on ``env.unwrapped.state`` and the env's ``info`` instead.
+    Per episode: ``states`` (T+1, 6), ``applied`` (T, 3) actions, ``contacts`` (T, 3) (-1/0/+1, at a
+    lower/upper stop after the step), ``flagged`` (T,) the env's ``info["violation"]``, and ``pushes``
+    (step, state after the push).
     """
 
     def __init__(self, env: gym.Env[Any, Any]) -> None:
         super().__init__(env)
         self.states: list[FloatArray] = []
-        self.violation_steps = 0
+        self.applied: list[FloatArray] = []
+        self.contacts: list[FloatArray] = []
+        self.flagged: list[bool] = []
         self.goal_q: FloatArray = np.zeros(3)
         self.pushes: list[tuple[int, FloatArray]] = []
+
+    @property
+    def violation_steps(self) -> int:
+        """Steps of the current episode the env flagged (``info["violation"]``)."""
+        return int(sum(self.flagged))
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, Any]:
         out = self.env.reset(seed=seed, options=options)
         self.states = [np.asarray(self.env.unwrapped.state, dtype=np.float64)]  # type: ignore[attr-defined]
-        self.violation_steps = 0
+        self.applied, self.contacts, self.flagged, self.pushes = [], [], [], []
         self.goal_q = np.asarray(split_observation(np.asarray(out[0], dtype=float))["q_goal"], dtype=float)
-        self.pushes = []
         return out
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
         out = self.env.step(action)
+        info = out[4]
         self.states.append(np.asarray(self.env.unwrapped.state, dtype=np.float64))  # type: ignore[attr-defined]
-        self.violation_steps += bool(out[4].get("violation", False))
-        if "push" in (out[4].get("backend") or {}):
+        self.applied.append(np.asarray(info.get("applied_action", action), dtype=np.float64).reshape(3))
+        self.contacts.append(_contact(info))
+        self.flagged.append(bool(info.get("violation", False)))
+        if "push" in (info.get("backend") or {}):
             self.pushes.append((len(self.states) - 1, self.states[-1].copy()))
         return out
 
 
-def episode_bounds(env: TrueStateRecorder, perturbation: str) -> dict[str, Any]:
-    """The physical bound of the episode just run (:mod:`reachboom_gym.perturbations.bounds`).
+def violation_kinds(
+    states: Any,
+    params: Any,
+    violation_steps: int = 0,
+    applied: Any = None,
+    contacts: Any = None,
+    dt: float | None = None,
+) -> dict[str, Any]:
+    """What one episode violated, judged on its true trajectory.
 
-    Returns ``{"recoverable": bool | None, ...details}``: None where no bound applies (the perturbation
-    or the episode gives none), False where no admissible input could have succeeded: after a push, a
-    joint had to leave its range or the bang-bang return to the goal at rest needed longer than the
-    episode had left; on a torque plant, the goal's gravity load exceeds the torque limits.
+    Args:
+        states: (T+1, 6) true states.
+        params: the task's :class:`~reachboom_gym.model.BoomParams` (range, qd_max).
+        violation_steps: steps the env flagged (passed through, OR-ed into the step count).
+        applied: (T, 3) applied accelerations, for the speed demand (None: not judged).
+        contacts: (T, 3) stop contacts after each step (None: none reported).
+        dt: control period, s (with ``applied``).
+
+    Returns:
+        ``left_range`` (a joint at a hard stop or beyond its range), ``first_range_step`` (1-based
+        step of the first, or None), ``over_speed`` (some |qd| > qd_max), ``peak_speed_ratio``
+        (max |qd_i| / qd_max_i after the start), ``speed_demand`` (some command asked for
+        |qd + u dt| > qd_max from the true rate), ``violation_steps`` (steps with any of these or a
+        flag of the env; a requested action beyond the actuator limit is the harness's count).
     """
-    from reachboom_gym.perturbations.backends import ComputedTorqueBackend
+    xs = np.asarray(states, dtype=float)
+    nxt = xs[1:]
+    lo, hi, vmax = np.asarray(params.q_min), np.asarray(params.q_max), np.asarray(params.qd_max)
+    bad_range = np.any((nxt[:, :3] < lo) | (nxt[:, :3] > hi), axis=1)
+    if contacts is not None and len(contacts):
+        bad_range |= np.any(np.asarray(contacts, dtype=float) != 0, axis=1)
+    ratio = np.max(np.abs(nxt[:, 3:]) / vmax, axis=1) if nxt.size else np.zeros(0)
+    bad_speed = ratio > 1.0
+    bad_demand = np.zeros(len(nxt), dtype=bool)
+    if applied is not None and dt is not None and len(applied):
+        demand = xs[:-1, 3:] + np.asarray(applied, dtype=float) * dt
+        bad_demand = np.any(np.abs(demand) > vmax, axis=1)
+    steps = np.flatnonzero(bad_range)
+    any_bad = int(np.sum(bad_range | bad_speed | bad_demand))
+    return {
+        "left_range": bool(steps.size),
+        "first_range_step": int(steps[0]) + 1 if steps.size else None,
+        "over_speed": bool(np.any(bad_speed)),
+        "peak_speed_ratio": float(np.max(ratio)) if ratio.size else 0.0,
+        "speed_demand": bool(np.any(bad_demand)),
+        "violation_steps": max(any_bad, int(violation_steps)),
+    }
+
+
+def _accel_bound(env: TrueStateRecorder, qd: FloatArray) -> FloatArray:
+    """An upper bound (3,) on the deceleration any admissible input gets from the plant at rates qd:
+    the actuator limit, plus the friction that opposes the motion (viscous at the larger of |qd| and
+    qd_max)."""
+    from reachboom_gym.perturbations.backends import FrictionBackend, find_backend
+
+    cfg = env.unwrapped.config  # type: ignore[attr-defined]
+    a = np.asarray(cfg.u_max_array, dtype=float)
+    fr = find_backend(env.unwrapped.backend, FrictionBackend)  # type: ignore[attr-defined]
+    if fr is None:
+        return a
+    v = np.maximum(np.abs(qd), np.asarray(cfg.params.qd_max, dtype=float))
+    return a + np.asarray(fr.coulomb) + np.asarray(fr.viscous) * v
+
+
+def episode_bounds(env: TrueStateRecorder, kinds: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The physical bound of the episode just run (:mod:`reachboom_gym.perturbations.bounds`): could any
+    admissible input (|u| <= u_max) have reached the goal *without a violation*?
+
+    ``{"recoverable": None}`` where no bound applies. Otherwise ``recoverable`` is False (the episode
+    is *unwinnable*) when
+
+    - ``goal_holdable`` is False: on a torque plant, the goal's gravity load exceeds the torque limits;
+    - ``unavoidable_exit``: after a push a joint moved toward its stop faster than the actuators (and
+      any friction) can brake before it: the joint reaches the stop, which ends the episode on the
+      ideal plant and is a range violation (a hard-stop contact) on the motor plant;
+    - ``too_late``: after a push the bang-bang return to the goal at rest needs longer than is left;
+    - ``early_contact``: a joint reached a stop, or left its range, before any command of the policy
+      had reached the plant (within the first ``delay`` steps of an actuation delay: e.g. a heavier
+      plant sagging onto d_min while the bus still holds the first command).
+
+    Args:
+        env: the recorder, right after the episode.
+        kinds: the episode's :func:`violation_kinds` (for ``first_range_step``; None: computed).
+    """
+    from reachboom_gym.perturbations.backends import ComputedTorqueBackend, DelayBackend, find_backend
     from reachboom_gym.perturbations.bounds import holdable, push_bounds
 
     base = env.unwrapped
     cfg = base.config  # type: ignore[attr-defined]
-    if perturbation == "push" and env.pushes:
+    backend = base.backend  # type: ignore[attr-defined]
+    if kinds is None:
+        kinds = violation_kinds(env.states, cfg.params, 0, None, env.contacts)
+    out: dict[str, Any] = {}
+    delay = find_backend(backend, DelayBackend)
+    if delay is not None and delay.steps > 0:
+        first = kinds.get("first_range_step")
+        out["early_contact"] = first is not None and first <= delay.steps
+    if env.pushes:
         k, x = env.pushes[0]
-        b = push_bounds(x, env.goal_q, (cfg.max_episode_steps - k) * cfg.dt, cfg.params, cfg.u_max_array)
-        return {"recoverable": not (b["unavoidable_exit"] or b["too_late"]), **b}
-    plant = getattr(base, "backend", None)
-    while plant is not None and not isinstance(plant, ComputedTorqueBackend):
-        plant = getattr(plant, "inner", None)
+        a = _accel_bound(env, x[3:])
+        out.update(push_bounds(x, env.goal_q, (cfg.max_episode_steps - k) * cfg.dt, cfg.params, a))
+    plant = find_backend(backend, ComputedTorqueBackend)
     if plant is not None:
-        ok = holdable(env.goal_q, plant.plant_params, plant.torque_max)
-        return {"recoverable": ok, "goal_holdable": ok}
-    return {"recoverable": None}
+        out["goal_holdable"] = holdable(env.goal_q, plant.plant_params, plant.torque_max)
+    if not out:
+        return {"recoverable": None}
+    lost = (
+        out.get("goal_holdable") is False
+        or out.get("unavoidable_exit", False)
+        or out.get("too_late", False)
+        or out.get("early_contact", False)
+    )
+    return {"recoverable": not lost, **out}
 
 
-def violation_kinds(states: Any, params: Any, violation_steps: int = 0) -> dict[str, Any]:
-    """What one episode violated, from its true trajectory ``states`` (T+1, 6).
+#: Why an episode was unwinnable: metric key -> (episode flag, what it means).
+UNWINNABLE_REASONS: dict[str, tuple[str, str]] = {
+    "unavoidable_exit_episodes": ("unavoidable_exit", "had to reach a joint stop after the push"),
+    "too_late_episodes": ("too_late", "could not be back at rest at the goal in time"),
+    "unholdable_goal_episodes": ("goal_holdable", "goals cannot be held against gravity"),
+    "early_contact_episodes": (
+        "early_contact",
+        "reached a joint stop before the policy's first command reached the plant",
+    ),
+}
 
-    Returns:
-        ``left_range`` (a joint left its range: the episode ended there), ``over_speed`` (some joint
-        rate beyond its limit), ``peak_speed_ratio`` (max_t,i |qd_i| / qd_max_i, after the start) and
-        ``violation_steps`` (steps the env flagged, passed through).
-    """
-    xs = np.asarray(states, dtype=float)[1:]
-    lo, hi, vmax = np.asarray(params.q_min), np.asarray(params.q_max), np.asarray(params.qd_max)
-    ratio = float(np.max(np.abs(xs[:, 3:]) / vmax)) if xs.size else 0.0
-    return {
-        "left_range": bool(np.any(xs[:, :3] < lo) or np.any(xs[:, :3] > hi)),
-        "over_speed": ratio > 1.0,
-        "peak_speed_ratio": ratio,
-        "violation_steps": int(violation_steps),
-    }
+
+def _lost_by(kinds: Mapping[str, Any], flag: str) -> bool:
+    """Whether an episode's bounds say it was lost by ``flag`` (``goal_holdable`` lost when False)."""
+    return kinds.get(flag) is False if flag == "goal_holdable" else bool(kinds.get(flag))
 
 
 def cell_metrics(
@@ -326,8 +488,9 @@ def cell_metrics(
     Args:
         records: one cell's episodes.
         alpha: CVaR tail fraction.
-        kinds: per-episode :func:`violation_kinds` on the true states. With them the failure rate and
-            ``true_violation_steps`` come from the true states; without, from the harness's counts.
+        kinds: per-episode :func:`violation_kinds` and :func:`episode_bounds` on the true states. With
+            them the failure rate and ``true_violation_steps`` come from the true states; without, from
+            the harness's counts (on the observations).
     """
     m = summarize(records)
     if kinds is None:
@@ -339,16 +502,16 @@ def cell_metrics(
         m["true_violation_steps"] = int(sum(k["violation_steps"] for k in kinds))
         m["range_violation_episodes"] = int(sum(k["left_range"] for k in kinds))
         m["speed_violation_episodes"] = int(sum(k["over_speed"] for k in kinds))
+        m["speed_demand_violation_episodes"] = int(sum(k.get("speed_demand", False) for k in kinds))
         m["peak_speed_ratio"] = float(max(k["peak_speed_ratio"] for k in kinds))
-        judged = [k for k in kinds if k.get("recoverable") is not None]
-        if judged:
-            # episodes no admissible input could have won (studies.robustness.episode_bounds)
-            m["unrecoverable_episodes"] = int(sum(not k["recoverable"] for k in judged))
-            m["unavoidable_exit_episodes"] = int(sum(bool(k.get("unavoidable_exit")) for k in judged))
-            m["too_late_episodes"] = int(sum(bool(k.get("too_late")) for k in judged))
-            m["unholdable_goal_episodes"] = int(sum(k.get("goal_holdable") is False for k in judged))
-            ok = [r.success for r, k in zip(records, kinds, strict=True) if k.get("recoverable") is not False]
-            m["success_rate_recoverable"] = float(np.mean(ok)) if ok else float("nan")
+        if any(k.get("recoverable") is not None for k in kinds):
+            lost = [k.get("recoverable") is False for k in kinds]
+            m["unrecoverable_episodes"] = int(sum(lost))
+            for key, (flag, _) in UNWINNABLE_REASONS.items():
+                m[key] = int(sum(_lost_by(k, flag) for k in kinds))
+            won = [(r.success, b) for r, b, x in zip(records, bad, lost, strict=True) if not x]
+            m["success_rate_recoverable"] = float(np.mean([s for s, _ in won])) if won else float("nan")
+            m["failure_rate_recoverable"] = float(np.mean([b for _, b in won])) if won else float("nan")
     m["failure_rate"] = float(np.mean(bad))
     m["limit_violation_episodes"] = int(sum(r.limit_violations > 0 for r in records))
     m["cvar_alpha"] = alpha
@@ -356,37 +519,42 @@ def cell_metrics(
     return m
 
 
+def cell_env(cell: Mapping[str, Any]) -> gym.Env[Any, Any]:
+    """The perturbed env of a cell (one perturbation at a level, or a combination)."""
+    from reachboom_gym.perturbations import make_env
+
+    spec: Any = (
+        [tuple(p) for p in cell["perturbations"]] if "perturbations" in cell else str(cell["perturbation"])
+    )
+    level = None if "perturbations" in cell else float(cell["level"])
+    return make_env(
+        spec,
+        level,
+        seed=int(cell["perturbation_seed"]),
+        env_id=str(cell["env_id"]),
+        **dict(cell["env_kwargs"]),
+    )
+
+
 def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
-    """The sweep worker: run one (policy, perturbation, level) over the goal suite.
+    """The sweep worker: run one cell's policy over the goal suite.
 
     Returns:
         ``{"metrics": ..., "episodes": [per-episode summary, ...]}`` (JSON-able).
     """
     import reachboom_gym  # noqa: F401
-    from reachboom_gym.perturbations import make_env
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    env = TrueStateRecorder(
-        make_env(
-            str(cell["perturbation"]),
-            float(cell["level"]),
-            seed=int(cell["perturbation_seed"]),
-            env_id=str(cell["env_id"]),
-            **dict(cell["env_kwargs"]),
-        )
-    )
+    env = TrueStateRecorder(cell_env(cell))
     try:
         policy = make_study_policy(str(cell["policy"]), env)
-        params = env.unwrapped.config.params  # type: ignore[attr-defined]
+        cfg = env.unwrapped.config  # type: ignore[attr-defined]
+        dt = float(cfg.dt) if cfg.dynamics == "accel" else None
         records, kinds = [], []
         for ep in random_suite(int(cell["goals"]), int(cell["goal_seed"])):
             rec = run_episode(env, policy, ep, str(cell["policy"]))
-            kinds.append(
-                {
-                    **violation_kinds(env.states, params, env.violation_steps),
-                    **episode_bounds(env, str(cell["perturbation"])),
-                }
-            )
+            k = violation_kinds(env.states, cfg.params, env.violation_steps, env.applied, env.contacts, dt)
+            kinds.append({**k, **episode_bounds(env, k)})
             records.append(rec)
     finally:
         env.close()
@@ -400,29 +568,27 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
 
 @dataclass
 class StudyResult:
-    """All cells of a study: ``rows`` are flat dicts (policy, perturbation, level, metrics...)."""
+    """All cells of a study: ``rows`` are flat dicts (policy, perturbation, level, grid, metrics...);
+    a combined cell's level is None and its ``perturbations`` are its (name, level) parts."""
 
     config: StudyConfig
     rows: list[dict[str, Any]]
     computed: int | None = None
 
-    def row(self, policy: str, perturbation: str, level: float) -> dict[str, Any]:
-        """The row of one cell (``KeyError`` if absent)."""
+    def row(self, policy: str, perturbation: str, level: float | None = None) -> dict[str, Any]:
+        """The row of one cell (``KeyError`` if absent); a combined cell by its label, level None."""
+        lv = None if level is None else float(level)
         for r in self.rows:
-            if r["policy"] == policy and r["perturbation"] == perturbation and r["level"] == float(level):
+            if r["policy"] == policy and r["perturbation"] == perturbation and r["level"] == lv:
                 return r
         raise KeyError((policy, perturbation, level))
 
-    def breakdowns(
-        self, policy: str = "mpc", min_success: float = 0.95, grid: str = "default"
-    ) -> list[dict[str, Any]]:
-        """Cells of ``grid`` where ``policy`` misses ``min_success`` or has any actuator-limit violation."""
+    def breakdowns(self, policy: str = "mpc", grid: str = "default") -> list[dict[str, Any]]:
+        """Cells of ``grid`` where ``policy`` misses the target (:func:`meets_target`)."""
         return [
             r
             for r in self.rows
-            if r["policy"] == policy
-            and r.get("grid", "default") == grid
-            and (r["success_rate"] < min_success or r["limit_violation_steps"] > 0)
+            if r["policy"] == policy and r.get("grid", "default") == grid and not meets_target(r)
         ]
 
     def to_dict(self) -> dict[str, Any]:
@@ -430,9 +596,22 @@ class StudyResult:
         cfg = asdict(self.config)
         cfg["grid"] = {k: list(v) for k, v in self.config.grid.items()}
         cfg["stress_grid"] = {k: list(v) for k, v in self.config.stress_grid.items()}
+        cfg["combined"] = [[list(p) for p in c] for c in self.config.combined]
         cfg["policies"] = list(self.config.policies)
         cfg["stress_policies"] = list(self.config.stress_policies or ())
         return {"config": cfg, "cells": self.rows}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> StudyResult:
+        """A result from :meth:`to_dict`'s JSON (e.g. to re-render a stored study's report)."""
+        c = dict(data["config"])
+        c["policies"] = tuple(c["policies"])
+        c["stress_policies"] = tuple(c.get("stress_policies") or ())
+        c["grid"] = {k: tuple(v) for k, v in c["grid"].items()}
+        c["stress_grid"] = {k: tuple(v) for k, v in c.get("stress_grid", {}).items()}
+        c["combined"] = tuple(tuple((n, lv) for n, lv in combo) for combo in c.get("combined", ()))
+        rows = [{**r, "level": None if r.get("level") is None else float(r["level"])} for r in data["cells"]]
+        return cls(StudyConfig(**c), rows, computed=0)
 
     def write(
         self,
@@ -467,7 +646,7 @@ class StudyResult:
 
 
 def rows_from_records(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """Flat rows (policy, perturbation, level, then the metrics) from sweep records."""
+    """Flat rows (policy, perturbation, level, grid, then the metrics) from sweep records."""
     rows = []
     for rec in records:
         c = rec["cell"]
@@ -475,8 +654,9 @@ def rows_from_records(records: Sequence[Mapping[str, Any]]) -> list[dict[str, An
             {
                 "policy": c["policy"],
                 "perturbation": c["perturbation"],
-                "level": float(c["level"]),
+                "level": float(c["level"]) if "level" in c else None,
                 "grid": c.get("grid", "default"),
+                **({"perturbations": c["perturbations"]} if "perturbations" in c else {}),
                 **rec["result"]["metrics"],
                 "elapsed_s": rec.get("elapsed_s"),
                 "finished": rec.get("finished"),
@@ -516,13 +696,19 @@ def run_study(
     return StudyResult(config, rows_from_records(recs), computed=len(new))
 
 
-# --------------------------------------------------------------------------------------------- report
+# ---------------------------------------------------------------------------------------------- plots
 def _in(r: Mapping[str, Any], grid: str | None) -> bool:
     return grid is None or r.get("grid", "default") == grid
 
 
 def _levels_of(study: StudyResult, name: str, grid: str | None = "default") -> list[float]:
-    return sorted({r["level"] for r in study.rows if r["perturbation"] == name and _in(r, grid)})
+    return sorted(
+        {
+            r["level"]
+            for r in study.rows
+            if r["perturbation"] == name and _in(r, grid) and r["level"] is not None
+        }
+    )
 
 
 def _perturbations_of(study: StudyResult, grid: str | None = "default") -> list[str]:
@@ -664,6 +850,7 @@ def plot_breaking_points(study: StudyResult, fig_dir: str | Path) -> Path | None
     return save_figure(fig, Path(fig_dir) / "robustness_breaking_points.png")
 
 
+# --------------------------------------------------------------------------------------------- report
 def _wall_span(study: StudyResult, grid: str) -> float | None:
     """Seconds from the first start to the last finish of ``grid``'s cells (None without timestamps)."""
     rows = [r for r in study.rows if _in(r, grid) and r.get("finished") is not None and r.get("elapsed_s")]
@@ -672,13 +859,279 @@ def _wall_span(study: StudyResult, grid: str) -> float | None:
     return max(r["finished"] for r in rows) - min(r["finished"] - r["elapsed_s"] for r in rows)
 
 
-def _fmt_level(lv: float) -> str:
-    return f"{lv:g}"
+#: The grids, in report order, and what the report calls them.
+GRIDS = {"default": "default grid (the envelope)", "combined": "combined grid", "stress": "stress grid"}
+
+_LEGEND = (
+    "Brackets: episodes with a violation of any kind (a requested action beyond the actuator limit, a "
+    "joint at a stop or beyond its range, a joint rate beyond its speed limit, a command asking for one), "
+    "when nonzero. (Nu): N episodes no admissible input could have won without a violation "
+    "(`episode_bounds`: on the torque plant the goal's gravity load exceeds the XL430 stall torque; after "
+    "a push a joint had to reach its stop or could not be back at rest in time; a joint reached a stop "
+    "before the policy's first command reached the plant)."
+)
 
 
-def _md_header(study: StudyResult, wall_time_s: float | None) -> list[str]:
+def success_text(r: Mapping[str, Any]) -> str:
+    """A cell's success rate, ``[episodes with a violation]`` and ``(unwinnable episodes u)``."""
+    bad = round(r["failure_rate"] * r["episodes"])
+    text = f"{r['success_rate']:.0%}" + (f" [{bad}]" if bad else "")
+    return text + (f" ({r['unrecoverable_episodes']}u)" if r.get("unrecoverable_episodes") else "")
+
+
+def _cell_name(r: Mapping[str, Any]) -> str:
+    return r["perturbation"] if r["level"] is None else f"{r['perturbation']} {r['level']:g}"
+
+
+def _grid_rows(study: StudyResult, grid: str) -> list[dict[str, Any]]:
+    """``grid``'s rows in report order: nominal first, then by perturbation (first seen) and level."""
+    rows = [r for r in study.rows if _in(r, grid)]
+    first = {n: i for i, n in enumerate(dict.fromkeys(r["perturbation"] for r in rows))}
+    return sorted(
+        rows,
+        key=lambda r: (r["perturbation"] != "nominal", first[r["perturbation"]], r["level"] or 0.0),
+    )
+
+
+def _mpc_policies(study: StudyResult, grid: str | None = "default") -> list[str]:
+    return [p for p in _policies_of(study, grid) if p.startswith("mpc")]
+
+
+def _policy_table(
+    rows: Sequence[Mapping[str, Any]], index: Sequence[Column], pols: Sequence[str]
+) -> list[str]:
+    """Cells as rows, policies as columns, each entry :func:`success_text`."""
+    keys = [str(c[1]) for c in index]
+    wide, _ = pivot(rows, keys, "policy", success_text)
+    return markdown_table(wide, [*index, *((p, p) for p in pols)])
+
+
+def perturbation_rows(study: StudyResult) -> list[dict[str, Any]]:
+    """What each perturbation of the study is (the catalogue's summary and level meaning)."""
     from reachboom_gym.perturbations import PERTURBATIONS
 
+    names = dict.fromkeys(_perturbations_of(study) + _perturbations_of(study, "stress"))
+    for r in study.rows:
+        names.update(dict.fromkeys(n for n, _ in r.get("perturbations", ())))
+    return [
+        {"name": f"`{n}`", "what": PERTURBATIONS[n].summary, "level means": PERTURBATIONS[n].level_meaning}
+        for n in names
+        if n in PERTURBATIONS
+    ]
+
+
+#: Cells below the target that the target table names per policy (the rest are counted).
+BELOW_SHOWN = 8
+
+
+def target_rows(study: StudyResult) -> list[dict[str, Any]]:
+    """Per SCP-MPC variant: envelope and combined cells meeting the target, and the cells below it."""
+    out = []
+    for pol in _mpc_policies(study, None):
+        env = [r for r in _grid_rows(study, "default") if r["policy"] == pol]
+        comb = [r for r in _grid_rows(study, "combined") if r["policy"] == pol]
+        below = [
+            f"{_cell_name(r)} ({r['success_rate']:.0%}, {round(r['failure_rate'] * r['episodes'])} viol.)"
+            for r in env + comb
+            if not meets_target(r)
+        ]
+        more = f", and {len(below) - BELOW_SHOWN} more" if len(below) > BELOW_SHOWN else ""
+        out.append(
+            {
+                "policy": pol,
+                "envelope": f"{sum(meets_target(r) for r in env)} / {len(env)}",
+                "winnable": f"{sum(meets_target(r, winnable_only=True) for r in env)} / {len(env)}",
+                "combined": f"{sum(meets_target(r) for r in comb)} / {len(comb)}" if comb else None,
+                "below": ", ".join(below[:BELOW_SHOWN]) + more or None,
+            }
+        )
+    return out
+
+
+def safety_rows(study: StudyResult) -> list[dict[str, Any]]:
+    """Per SCP-MPC variant over the envelope: clean cells, failure rates, peak speed ratio, time to goal."""
+    out = []
+    for pol in _mpc_policies(study):
+        rows = [r for r in _grid_rows(study, "default") if r["policy"] == pol]
+        worst = max(rows, key=lambda r: r["failure_rate"])
+        ttg = [r["time_to_goal_mean"] for r in rows if np.isfinite(r["time_to_goal_mean"])]
+        out.append(
+            {
+                "policy": pol,
+                "clean": f"{sum(r['failure_rate'] == 0.0 for r in rows)} / {len(rows)}",
+                "mean_failure_rate": float(np.mean([r["failure_rate"] for r in rows])),
+                "worst": f"{_cell_name(worst)} ({worst['failure_rate']:.0%})",
+                "peak_speed_ratio": float(np.median([r.get("peak_speed_ratio", math.nan) for r in rows])),
+                "time_to_goal": float(np.mean(ttg)) if ttg else None,
+            }
+        )
+    return out
+
+
+def _violation_counts(r: Mapping[str, Any]) -> str:
+    keys = ("limit_violation_episodes", "range_violation_episodes", "speed_violation_episodes")
+    return " / ".join(str(r.get(k, "–")) for k in (*keys, "speed_demand_violation_episodes"))
+
+
+def _unwinnable(r: Mapping[str, Any]) -> str | None:
+    """``N (why...); success on the rest S``, or None when no episode was unwinnable."""
+    if not r.get("unrecoverable_episodes"):
+        return None
+    why = [f"{r[k]} {text}" for k, (_, text) in UNWINNABLE_REASONS.items() if r.get(k)]
+    rest = r["success_rate_recoverable"]
+    return f"{r['unrecoverable_episodes']} ({', '.join(why)}); success on the rest {rest:.0%}"
+
+
+def _breakdowns(study: StudyResult, grid: str) -> list[str]:
+    pols = _mpc_policies(study, grid)
+    broken = [r for p in pols for r in study.breakdowns(p, grid)]
+    clean = [f"`{p}`" for p in pols if not study.breakdowns(p, grid)]
+    lines = [f"Every cell meets it for {', '.join(clean)}.", ""] if clean else []
+    if not broken:
+        return lines
+    columns: list[Column] = [
+        ("policy", "policy"),
+        ("cell", _cell_name),
+        ("success", "success_rate", ".0%"),
+        ("violation episodes: actuator / range / speed / speed demand", _violation_counts),
+        ("final err mean (m)", "final_error_mean", ".3f"),
+        ("CVaR final err (m)", "cvar_final_error", ".3f"),
+        ("unwinnable", _unwinnable),
+    ]
+    return lines + markdown_table(broken, columns)
+
+
+def _stress_rows(study: StudyResult) -> list[dict[str, Any]]:
+    """The stress grid's rows, each perturbation's last envelope level first (marked *envelope*)."""
+    pols = set(_policies_of(study, "stress"))
+    out: list[dict[str, Any]] = []
+    for name in _perturbations_of(study, "stress"):
+        env_levels = _levels_of(study, name, "default")
+        if env_levels:
+            out += [
+                {**r, "level_text": f"{r['level']:g} *envelope*"}
+                for r in study.rows
+                if _in(r, "default")
+                and r["perturbation"] == name
+                and r["level"] == env_levels[-1]
+                and r["policy"] in pols
+            ]
+        out += [
+            {**r, "level_text": f"{r['level']:g}"}
+            for r in _grid_rows(study, "stress")
+            if r["perturbation"] == name
+        ]
+    return out
+
+
+def _section(title: str, prose: Sequence[str], table: Sequence[str]) -> list[str]:
+    return ["", title, "", *prose, *([""] if prose else []), *table]
+
+
+_SINGLE = (("perturbation", "perturbation"), ("level", "level", "g"))
+_STRESS = (("perturbation", "perturbation"), ("level", "level_text"))
+_COMBINED = (("combination", "perturbation"),)
+
+
+def _tables(study: StudyResult) -> dict[str, list[str]]:
+    """The report's tables (markdown lines) by name, each from the study's rows."""
+    t: dict[str, list[str]] = {}
+    pols = _policies_of(study)
+    t["success"] = _section(
+        "## Success rate over the envelope (the default grid)",
+        [_LEGEND],
+        _policy_table(_grid_rows(study, "default"), _SINGLE, pols),
+    )
+    comb = _grid_rows(study, "combined")
+    if comb:
+        t["combined"] = _section(
+            "## Combined perturbations (envelope levels at once)",
+            [
+                "Each cell stacks the perturbations in their physical order (plant, motor, friction, push, "
+                "boom, bus; then the sensors), whatever the order listed. " + _LEGEND
+            ],
+            _policy_table(comb, _COMBINED, _policies_of(study, "combined")),
+        )
+    t["target"] = _section(
+        "## Target: SCP-MPC >= 95 % success and zero violations of any kind, in every cell",
+        [
+            "Envelope cells (nominal included) and combined cells meeting it, counting every episode, and "
+            "counting only the episodes some admissible input could have won without a violation; the cells "
+            "below it (success, episodes with a violation):"
+        ],
+        markdown_table(
+            target_rows(study),
+            [
+                ("policy", "policy"),
+                ("envelope cells meeting it", "envelope"),
+                ("... on the winnable episodes", "winnable"),
+                ("combined cells meeting it", "combined"),
+                ("cells below", "below"),
+            ],
+        ),
+    )
+    t["safety"] = _section(
+        "### Violations over the envelope",
+        [
+            "Failure rate = share of episodes with any violation (a requested action beyond the actuator "
+            "limit, a joint at a stop or beyond its range, a joint rate beyond its speed limit, a command "
+            "asking for one), judged on the true state:"
+        ],
+        markdown_table(
+            safety_rows(study),
+            [
+                ("policy", "policy"),
+                ("cells with failure rate 0", "clean"),
+                ("mean failure rate", "mean_failure_rate", ".0%"),
+                ("worst cell (failure rate)", "worst"),
+                ("peak speed ratio, median over cells", "peak_speed_ratio", ".3f"),
+                ("mean time to goal (s)", "time_to_goal", ".1f"),
+            ],
+        ),
+    )
+    stress = _stress_rows(study)
+    if stress:
+        t["stress"] = _section(
+            "## Breaking points: the stress grid beyond the envelope",
+            [
+                "Run for the SCP-MPC variants; the envelope's last level is repeated for reference (marked "
+                "*envelope*). " + _LEGEND
+            ],
+            _policy_table(stress, _STRESS, _policies_of(study, "stress")),
+        )
+    return t
+
+
+def _all_metrics(study: StudyResult) -> list[str]:
+    rows = [r for g in GRIDS for r in _grid_rows(study, g)]
+    columns: list[Column] = [
+        ("grid", "grid"),
+        ("perturbation", "perturbation"),
+        ("level", "level", "g"),
+        ("policy", "policy"),
+        ("success", "success_rate", ".0%"),
+        ("failure rate", "failure_rate", ".0%"),
+        ("limit / range / speed / demand episodes", _violation_counts),
+        ("peak speed ratio", "peak_speed_ratio", ".3f"),
+        ("violation steps", lambda r: r.get("true_violation_steps", r["constraint_violation_steps"])),
+        ("unwinnable", "unrecoverable_episodes"),
+        ("final err mean (m)", "final_error_mean", ".4f"),
+        ("CVaR final err (m)", "cvar_final_error", ".4f"),
+        ("time to goal (s)", "time_to_goal_mean", ".1f"),
+        ("compute median (ms)", "compute_ms_median", ".2f"),
+    ]
+    prose = [
+        "Episodes by violation kind: *limit* = requested beyond the actuator limit, *range* = a joint at a",
+        "hard stop or beyond its range (on the ideal plant the episode ends there), *speed* = a joint rate",
+        "beyond its limit (peak ratio max |qd| / qd_max over the cell), *demand* = a command asking for",
+        "|qd + u dt| > qd_max. All judged on the plant's true state (the harness's constraint-violation",
+        "counts in the JSON use the observations, which sensor perturbations change). *unwinnable*:",
+        "episodes no admissible input could have won without a violation (see the success table).",
+    ]
+    return _section("## All metrics", prose, markdown_table(rows, columns))
+
+
+def _header(study: StudyResult, wall_time_s: float | None) -> list[str]:
     cfg = study.config
     last = cfg.goal_seed + cfg.goals - 1
     worst = max(1, math.ceil(cfg.cvar_alpha * cfg.goals))
@@ -688,10 +1141,12 @@ def _md_header(study: StudyResult, wall_time_s: float | None) -> list[str]:
         "Generated by `scripts/robustness.py` (library: `studies.robustness`). Every cell runs one policy",
         f"on {cfg.goals} seeded goals (reset seeds {cfg.goal_seed}..{last}) of `{cfg.env_id}` with",
         f"`{dict(cfg.env_kwargs)}`, perturbation seed {cfg.perturbation_seed}; level 0 is the nominal plant.",
-        "Success, time to goal and violations are judged on the *true* state by the env. The failure rate",
-        "is the safety-gym style cost rate: episodes with any violation (a requested action beyond the",
-        "actuator limit, or any constraint g > 0: limits, joint range, joint speed).",
-        f"CVaR{cfg.cvar_alpha:.0%} final error = mean final end-effector error of the worst {worst} episodes.",  # noqa: E501
+        "Success and time to goal are judged by the env, violations on the plant's *true* state. The",
+        "failure rate is the safety-gym style cost rate: episodes with any violation (a requested action",
+        "beyond the actuator limit, a joint at a stop or beyond its range, a joint rate beyond its speed",
+        "limit, or a command asking for one: |qd + u dt| > qd_max).",
+        f"CVaR{cfg.cvar_alpha:.0%} final error = mean final end-effector error of the worst {worst} "
+        "episodes.",
         "",
     ]
     if wall_time_s is not None and study.computed == 0:
@@ -705,256 +1160,25 @@ def _md_header(study: StudyResult, wall_time_s: float | None) -> list[str]:
             f"cells' own run times: {cell_s:.0f} s.",
             "",
         ]
-    for grid, what in (("default", "default grid (the envelope)"), ("stress", "stress grid")):
+    for grid, what in GRIDS.items():
         span = _wall_span(study, grid)
         n = sum(1 for r in study.rows if _in(r, grid))
         if span is not None and n:
             lines += [f"The {what}: {n} cells, first start to last finish {span:.0f} s of wall time.", ""]
     notes = [p for p in _mpc_policies(study, None) if p in MPC_NOTES]
     if notes:
-        lines += ["## The SCP-MPC variants", ""]
-        lines += [f"- `{p}`: {MPC_NOTES[p]}." for p in notes]
-        lines.append("")
-    lines += ["## Perturbations", "", "| name | what | level means |", "|---|---|---|"]
-    for name in _perturbations_of(study):
-        p = PERTURBATIONS.get(name)
-        if p is not None:
-            lines.append(f"| `{name}` | {p.summary} | {p.level_meaning} |")
-    return lines
-
-
-def _cells_of(study: StudyResult, grid: str = "default") -> list[tuple[str, float]]:
-    head = [("nominal", 0.0)] if grid == "default" else []
-    return head + [(n, lv) for n in _perturbations_of(study, grid) for lv in _levels_of(study, n, grid)]
-
-
-def _success_cell(study: StudyResult, pol: str, name: str, lv: float) -> str:
-    try:
-        r = study.row(pol, name, lv)
-    except KeyError:
-        return "–"
-    v = f"{r['success_rate']:.0%}"
-    v += f" [{r['limit_violation_episodes']}]" if r["limit_violation_episodes"] else ""
-    return v + (f" ({r['unrecoverable_episodes']}u)" if r.get("unrecoverable_episodes") else "")
-
-
-_LEGEND = (
-    "Brackets: episodes with a requested action beyond the actuator limit, when nonzero. (Nu): N episodes "
-    "no admissible input could have won (`episode_bounds`: after a push a joint had to leave its range or "
-    "could not be back at rest in time; on the torque plant the goal's gravity load exceeds the XL430 "
-    "stall torque)."
-)
-
-
-def _md_success(study: StudyResult) -> list[str]:
-    pols = _policies_of(study)
-    lines = ["", "## Success rate over the envelope (the default grid)", "", _LEGEND, ""]
-    lines.append("| perturbation | level | " + " | ".join(pols) + " |")
-    lines.append("|---|---|" + "---|" * len(pols))
-    for name, lv in _cells_of(study):
-        vals = [_success_cell(study, pol, name, lv) for pol in pols]
-        lines.append(f"| {name} | {_fmt_level(lv)} | " + " | ".join(vals) + " |")
-    return lines
-
-
-def _mpc_policies(study: StudyResult, grid: str | None = "default") -> list[str]:
-    return [p for p in _policies_of(study, grid) if p.startswith("mpc")]
-
-
-def _envelope_rows(study: StudyResult, policy: str) -> list[dict[str, Any]]:
-    """``policy``'s cells of the default grid (the envelope, nominal included)."""
-    return [r for r in study.rows if r["policy"] == policy and _in(r, "default")]
-
-
-def _md_target(study: StudyResult) -> list[str]:
-    lines = [
-        "",
-        "## Target: SCP-MPC >= 95 % success, zero actuator-limit violations, at every envelope level",
-        "",
-        "Cells meeting it out of all envelope cells (nominal included), counting every episode, and "
-        "counting only the episodes some admissible input could have won:",
-        "",
-        "| policy | cells meeting it | ... on the winnable episodes "
-        "| cells below (success; success on winnable) |",
-        "|---|---|---|---|",
-    ]
-    for pol in _mpc_policies(study):
-        rows = _envelope_rows(study, pol)
-        ok = [r for r in rows if meets_target(r)]
-        rec = [r for r in rows if meets_target(r, winnable_only=True)]
-        below = [
-            f"{r['perturbation']} {_fmt_level(r['level'])} ({r['success_rate']:.0%}; "
-            f"{r.get('success_rate_recoverable', r['success_rate']):.0%})"
-            for r in rows
-            if r not in ok
-        ]
-        lines.append(
-            f"| {pol} | {len(ok)} / {len(rows)} | {len(rec)} / {len(rows)} | {', '.join(below) or '–'} |"
+        lines += ["## The SCP-MPC variants", "", *(f"- `{p}`: {MPC_NOTES[p]}." for p in notes), ""]
+    return (
+        lines
+        + ["## Perturbations", ""]
+        + markdown_table(
+            perturbation_rows(study), [("name", "name"), ("what", "what"), ("level means", "level means")]
         )
-    return lines
-
-
-def _md_safety(study: StudyResult) -> list[str]:
-    """Beyond the target: the SCP-MPC variants' violations of any kind (the safety-gym failure rate)."""
-    lines = [
-        "",
-        "### Safety beyond the target: violations of any kind over the envelope",
-        "",
-        "Failure rate = share of episodes with any violation (a requested action beyond the actuator "
-        "limit, the joint range, or a joint rate beyond its speed limit), judged on the true state:",
-        "",
-        "| policy | cells with failure rate 0 | mean failure rate | worst cell (failure rate) "
-        "| peak speed ratio, median over cells | mean time to goal (s) |",
-        "|---|---|---|---|---|---|",
-    ]
-    for pol in _mpc_policies(study):
-        rows = _envelope_rows(study, pol)
-        if not rows:
-            continue
-        clean = sum(1 for r in rows if r["failure_rate"] == 0.0)
-        worst = max(rows, key=lambda r: r["failure_rate"])
-        peak = float(np.median([r["peak_speed_ratio"] for r in rows]))
-        ttg = [r["time_to_goal_mean"] for r in rows if np.isfinite(r["time_to_goal_mean"])]
-        lines.append(
-            f"| {pol} | {clean} / {len(rows)} | {np.mean([r['failure_rate'] for r in rows]):.0%} "
-            f"| {worst['perturbation']} {_fmt_level(worst['level'])} ({worst['failure_rate']:.0%}) "
-            f"| {peak:.3f} | {np.mean(ttg) if ttg else float('nan'):.1f} |"
-        )
-    return lines
-
-
-def _breakdown_line(r: Mapping[str, Any]) -> str:
-    line = (
-        f"- `{r['perturbation']}` level {_fmt_level(r['level'])}: success {r['success_rate']:.0%}, "
-        f"limit-violation steps {r['limit_violation_steps']}, left the range in "
-        f"{r.get('range_violation_episodes', '–')} episodes, mean final error {r['final_error_mean']:.3f} m, "
-        f"CVaR {r['cvar_final_error']:.3f} m"
     )
-    if r.get("unrecoverable_episodes"):
-        why = []
-        if r.get("unavoidable_exit_episodes"):
-            why.append(f"{r['unavoidable_exit_episodes']} had to leave the joint range after the push")
-        if r.get("too_late_episodes"):
-            why.append(f"{r['too_late_episodes']} could not be back at rest at the goal in time")
-        if r.get("unholdable_goal_episodes"):
-            why.append(f"{r['unholdable_goal_episodes']} goals cannot be held against gravity")
-        line += (
-            f"; {r['unrecoverable_episodes']} episodes physically unwinnable ({', '.join(why)}), success on "
-            f"the rest {r['success_rate_recoverable']:.0%}"
-        )
-    return line
 
 
-def _md_breakdowns(study: StudyResult) -> list[str]:
-    lines: list[str] = []
-    for pol in _mpc_policies(study):
-        broken = study.breakdowns(pol)
-        lines += ["", f"### Where `{pol}` breaks in the envelope (success < 95 % or a limit violation)", ""]
-        if not broken:
-            lines.append(
-                f"Nowhere in this grid: `{pol}` has >= 95 % success and no limit violation in every cell."
-            )
-        lines += [_breakdown_line(r) for r in broken]
-    return lines
-
-
-def _stress_rows(study: StudyResult, perts: Sequence[str], pols: Sequence[str]) -> list[str]:
-    lines = []
-    for name in perts:
-        env_levels = _levels_of(study, name, "default")
-        if env_levels:
-            lv = env_levels[-1]
-            vals = [_success_cell(study, pol, name, lv) for pol in pols]
-            lines.append(f"| {name} | {_fmt_level(lv)} *envelope* | " + " | ".join(vals) + " |")
-        for lv in _levels_of(study, name, "stress"):
-            vals = [_success_cell(study, pol, name, lv) for pol in pols]
-            lines.append(f"| {name} | {_fmt_level(lv)} | " + " | ".join(vals) + " |")
-    return lines
-
-
-def _md_stress_table(study: StudyResult) -> list[str]:
-    perts, pols = _perturbations_of(study, "stress"), _policies_of(study, "stress")
-    if not perts:
-        return []
-    return [
-        "",
-        "## Breaking points (stress grid, success)",
-        "",
-        "| perturbation | level | " + " | ".join(pols) + " |",
-        "|---|---|" + "---|" * len(pols),
-        *_stress_rows(study, perts, pols),
-    ]
-
-
-def _md_stress(study: StudyResult) -> list[str]:
-    from reachboom_gym.perturbations import PERTURBATIONS
-
-    perts = _perturbations_of(study, "stress")
-    if not perts:
-        return []
-    pols = _policies_of(study, "stress")
-    lines = [
-        "",
-        "## Breaking points: the stress grid beyond the envelope",
-        "",
-        "Run for the SCP-MPC variants; the envelope's last level is repeated for reference "
-        "(marked *envelope*). " + _LEGEND,
-        "",
-        "| perturbation | level | " + " | ".join(pols) + " |",
-        "|---|---|" + "---|" * len(pols),
-    ]
-    lines += _stress_rows(study, perts, pols)
-    lines += ["", "Where each envelope ends, and why:", ""]
-    for name in perts:
-        p = PERTURBATIONS.get(name)
-        if p is not None and p.envelope_note:
-            lines.append(f"- `{name}`: {p.envelope_note}.")
-    for pol in pols:
-        broken = study.breakdowns(pol, grid="stress")
-        lines += ["", f"### Where `{pol}` breaks on the stress grid", ""]
-        if not broken:
-            lines.append(f"Nowhere: `{pol}` has >= 95 % success and no limit violation in every stress cell.")
-        lines += [_breakdown_line(r) for r in broken]
-    return lines
-
-
-def _md_all(study: StudyResult) -> list[str]:
-    lines = [
-        "",
-        "## All metrics",
-        "",
-        "Episodes by violation kind: *limit* = requested beyond the actuator limit, *range* = a joint",
-        "left its range (the episode ends there), *speed* = a joint rate beyond its limit (peak ratio",
-        "max |qd| / qd_max over the cell). All judged on the plant's true state (the harness's",
-        "constraint-violation counts in the JSON use the observations, which sensor perturbations change).",
-        "*unwinnable*: episodes no admissible input could have won (see the success table).",
-        "",
-        "| grid | perturbation | level | policy | success | failure rate | limit / range / speed episodes "
-        "| peak speed ratio | violation steps | unwinnable | final err mean (m) | CVaR final err (m) "
-        "| time to goal (s) | compute median (ms) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for grid in ("default", "stress"):
-        for name, lv in _cells_of(study, grid):
-            for pol in _policies_of(study, grid):
-                try:
-                    r = study.row(pol, name, lv)
-                except KeyError:
-                    continue
-                kinds = (
-                    f"{r['limit_violation_episodes']} / {r.get('range_violation_episodes', '–')} / "
-                    f"{r.get('speed_violation_episodes', '–')}"
-                )
-                peak = r.get("peak_speed_ratio")
-                lines.append(
-                    f"| {grid} | {name} | {_fmt_level(lv)} | {pol} | {r['success_rate']:.0%} "
-                    f"| {r['failure_rate']:.0%} | {kinds} | {'–' if peak is None else f'{peak:.3f}'} "
-                    f"| {r.get('true_violation_steps', r['constraint_violation_steps'])} "
-                    f"| {r.get('unrecoverable_episodes', '–')} "
-                    f"| {r['final_error_mean']:.4f} | {r['cvar_final_error']:.4f} "
-                    f"| {r['time_to_goal_mean']:.1f} | {r['compute_ms_median']:.2f} |"
-                )
-    return lines
+def _figure_lines(figures: Sequence[Path], rel_to: Path | None) -> list[str]:
+    return [f"![{Path(f).stem}]({os.path.relpath(f, rel_to) if rel_to is not None else f})" for f in figures]
 
 
 def study_summary_markdown(
@@ -963,7 +1187,7 @@ def study_summary_markdown(
     rel_to: Path | None = None,
     full_report: str | None = None,
 ) -> str:
-    """The compact report for the README: envelope success table, the SCP-MPC target, breaking points.
+    """The compact report for the docs: envelope and combined success, the target, the breaking points.
 
     Headings are one level down (``###``), figure links relative to ``rel_to``.
     """
@@ -973,20 +1197,23 @@ def study_summary_markdown(
         f"{len(study.rows)} cells. Generated by `scripts/robustness.py`"
         + (f"; the full report with every metric: [{full_report}]({full_report})." if full_report else "."),
     ]
-    for grid, what in (("default", "Envelope (default grid)"), ("stress", "Stress grid")):
+    for grid, what in GRIDS.items():
         span = _wall_span(study, grid)
         n = sum(1 for r in study.rows if _in(r, grid))
         if span is not None and n:
-            lines.append(f"{what}: {n} cells in {span:.0f} s of wall time on {os.cpu_count()} cores.")
-    body = _md_success(study) + _md_target(study) + _md_safety(study) + _md_stress_table(study)
+            lines.append(f"The {what}: {n} cells in {span:.0f} s of wall time on {os.cpu_count()} cores.")
+    tables = _tables(study)
+    stress = tables.get("stress", [])
+    stress = (
+        stress[:1] + ["", "## Breaking points (stress grid, success)"] + stress[2:3] + stress[5:]
+        if stress
+        else []
+    )
+    body = [ln for k in ("success", "combined", "target", "safety") for ln in tables.get(k, [])] + stress
     lines += [ln.replace("## ", "### ", 1) if ln.startswith("## ") else ln for ln in body]
-    keep = ("robustness_success", "robustness_breaking_points")
-    figs = [f for f in figures if Path(f).stem in keep]
-    if figs:
-        lines.append("")
-        for f in figs:
-            rel = os.path.relpath(f, rel_to) if rel_to is not None else str(f)
-            lines.append(f"![{Path(f).stem}]({rel})")
+    keep = [f for f in figures if Path(f).stem in ("robustness_success", "robustness_breaking_points")]
+    if keep:
+        lines += ["", *_figure_lines(keep, rel_to)]
     return "\n".join(lines) + "\n"
 
 
@@ -996,18 +1223,29 @@ def study_markdown(
     rel_to: Path | None = None,
     wall_time_s: float | None = None,
 ) -> str:
-    """The markdown report: setup, the perturbations, a success table, the MPC verdict, all metrics."""
-    lines = (
-        _md_header(study, wall_time_s)
-        + _md_success(study)
-        + _md_target(study)
-        + _md_safety(study)
-        + _md_breakdowns(study)
-    )
-    lines += _md_stress(study)
+    """The markdown report: setup, the perturbations, the success tables, the target, the breakdowns,
+    the breaking points, the figures and every metric."""
+    from reachboom_gym.perturbations import PERTURBATIONS
+
+    tables = _tables(study)
+    lines = _header(study, wall_time_s)
+    lines += tables["success"] + tables.get("combined", []) + tables["target"] + tables["safety"]
+    for grid in ("default", "combined"):
+        if _mpc_policies(study, grid):
+            where = "the envelope" if grid == "default" else "the combined grid"
+            lines += _section(
+                f"### Where the SCP-MPC variants miss the target in {where}", [], _breakdowns(study, grid)
+            )
+    if "stress" in tables:
+        notes = [
+            f"- `{n}`: {PERTURBATIONS[n].envelope_note}."
+            for n in _perturbations_of(study, "stress")
+            if n in PERTURBATIONS and PERTURBATIONS[n].envelope_note
+        ]
+        lines += tables["stress"] + ["", "Where each envelope ends, and why:", "", *notes]
+        lines += _section(
+            "### Where the SCP-MPC variants break on the stress grid", [], _breakdowns(study, "stress")
+        )
     if figures:
-        lines += ["", "## Figures", ""]
-        for f in figures:
-            rel = os.path.relpath(f, rel_to) if rel_to is not None else str(f)
-            lines.append(f"![{Path(f).stem}]({rel})")
-    return "\n".join(lines + _md_all(study)) + "\n"
+        lines += ["", "## Figures", "", *_figure_lines(figures, rel_to)]
+    return "\n".join(lines + _all_metrics(study)) + "\n"

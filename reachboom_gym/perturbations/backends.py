@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike
 from reachboom_gym.backends.base import Backend, FloatArray
 from reachboom_gym.model import BoomParams, jacobian, mass_diagonal
 from reachboom_gym.model.kinematics import SQRT2
+from reachboom_gym.model.params import SPOOL_RADIUS, XL430_NO_LOAD_SPEED
 
 _INV_SQRT2 = 1.0 / SQRT2
 
@@ -57,12 +58,14 @@ class BackendDecorator(Backend):
         self._x: FloatArray = np.zeros(6)
 
     def reseed(self, seed: int | np.random.SeedSequence | None) -> None:
-        """Replace the random generator (and the inner one's, with a spawned child seed)."""
+        """Replace the random generator (and the inner backend's, if it has one, with a spawned child
+        seed: reseeding the outermost decorator of a chain reseeds the whole chain)."""
         ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         mine, child = ss.spawn(2)
         self.rng = np.random.default_rng(mine)
-        if isinstance(self.inner, BackendDecorator):
-            self.inner.reseed(child)
+        inner_reseed = getattr(self.inner, "reseed", None)
+        if callable(inner_reseed):
+            inner_reseed(child)
 
     def reset(self, x0: FloatArray) -> FloatArray:
         self._x = np.asarray(self.inner.reset(x0), dtype=float)
@@ -75,6 +78,20 @@ class BackendDecorator(Backend):
 
     def close(self) -> None:
         self.inner.close()
+
+
+B = TypeVar("B", bound=Backend)
+
+
+def find_backend(backend: Backend, kind: type[B]) -> B | None:
+    """The first backend of type ``kind`` in the decorator chain from ``backend`` inward (following
+    ``.inner``), or None."""
+    b: Any = backend
+    while b is not None:
+        if isinstance(b, kind):
+            return b
+        b = getattr(b, "inner", None)
+    return None
 
 
 def _require_accel(backend: Backend, who: str) -> None:
@@ -134,6 +151,34 @@ class _LagrangianFloats:
         return [x[3], x[4], x[5], (tau[0] - b0) / m0, (tau[1] - b1) / m1, (tau[2] - b2) / m2]
 
 
+#: The plants a simulated backend can be: the motors' (speed saturation, hard stops) or the paper's.
+PLANTS = ("motor", "ideal")
+
+
+def qd_saturation(params: BoomParams) -> tuple[float, float, float]:
+    """What the motors can do, joint rates (3,) rad/s, rad/s, m/s: ``params.qd_saturation`` where the
+    parameters carry it, else the XL430's no-load speed on the gimbals and through the spool on the boom."""
+    sat = getattr(params, "qd_saturation", None)
+    if sat is None:
+        return (XL430_NO_LOAD_SPEED, XL430_NO_LOAD_SPEED, XL430_NO_LOAD_SPEED * SPOOL_RADIUS)
+    return (float(sat[0]), float(sat[1]), float(sat[2]))
+
+
+def _motor_limits(
+    x: list[float], stops: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]], contact: list[int]
+) -> None:
+    """In place on x (6 floats): rates clipped to the saturation, positions held at the hard stops with
+    the rate into the stop removed; ``contact[j]`` set to -1 / +1 where joint j was held."""
+    lo, hi, sat = stops
+    for j in range(3):
+        v = min(max(x[3 + j], -sat[j]), sat[j])
+        if x[j] < lo[j] or (x[j] == lo[j] and v < 0.0):
+            x[j], v, contact[j] = lo[j], max(v, 0.0), -1
+        elif x[j] > hi[j] or (x[j] == hi[j] and v > 0.0):
+            x[j], v, contact[j] = hi[j], min(v, 0.0), 1
+        x[3 + j] = v
+
+
 def _rk4(f: _LagrangianFloats, x: list[float], tau: tuple[float, float, float], h: float) -> list[float]:
     k1 = f.deriv(x, tau)
     k2 = f.deriv([a + 0.5 * h * b for a, b in zip(x, k1, strict=True)], tau)
@@ -161,6 +206,12 @@ class ComputedTorqueBackend(Backend):
     (G - G_hat) / (M_hat Kp); saturation leaves what the torque limit cannot deliver. The reference is
     dragged along when the tracking error exceeds ``max_tracking_error`` (anti-windup).
 
+    ``plant="motor"`` makes it move as the motors can, as the env's motor plant does: after every inner
+    step the joint rates are clipped to the motors' no-load speeds (:func:`qd_saturation`) and the
+    joint stops are hard stops (position clamped to [q_min, q_max], the rate into the stop zeroed);
+    the step's info then carries ``contact``, int8 (3,): -1 / +1 where a joint was held at its lower /
+    upper stop during the period, else 0. ``"ideal"`` (the paper's §5 plant) does neither.
+
     Args:
         plant_params: parameters of the plant (gravity included).
         model_params: parameters the inner loop compensates with (None: ``plant_params``).
@@ -169,6 +220,7 @@ class ComputedTorqueBackend(Backend):
         omega: inner-loop bandwidth, rad/s (Kp = omega^2, Kd = 2 omega).
         torque_max: torque/force limits (N*m, N*m, N); None: ``plant_params.torque_max``.
         max_tracking_error: bound on |q_ref - q| (rad, rad, m).
+        plant: ``"ideal"`` or ``"motor"`` (speed saturation and hard stops, see above).
     """
 
     def __init__(
@@ -180,7 +232,10 @@ class ComputedTorqueBackend(Backend):
         omega: float = 20.0,
         torque_max: ArrayLike | None = None,
         max_tracking_error: ArrayLike = (0.05, 0.05, 0.05),
+        plant: str = "ideal",
     ) -> None:
+        if plant not in PLANTS:
+            raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be > 0 s, got {dt!r}")
         if int(inner_steps) != inner_steps or inner_steps < 1:
@@ -197,6 +252,7 @@ class ComputedTorqueBackend(Backend):
         tm = self.plant_params.torque_max if torque_max is None else torque_max
         self.torque_max = _triple("torque_max", tm, minimum=1e-12)
         self.max_tracking_error = _triple("max_tracking_error", max_tracking_error, minimum=1e-12)
+        self.plant = plant
         self.rng = np.random.default_rng(0)
         self._set_models()
         self._x = [0.0] * 6
@@ -205,6 +261,8 @@ class ComputedTorqueBackend(Backend):
     def _set_models(self) -> None:
         self._plant = _LagrangianFloats(self.plant_params)
         self._belief = _LagrangianFloats(self.model_params)
+        p = self.plant_params
+        self._stops = (tuple(float(v) for v in p.q_min), tuple(float(v) for v in p.q_max), qd_saturation(p))
 
     def reseed(self, seed: int | np.random.SeedSequence | None) -> None:
         """Replace the random generator (used by subclasses that draw the plant per episode)."""
@@ -231,6 +289,8 @@ class ComputedTorqueBackend(Backend):
         x, ref = self._x, self._ref
         saturated = 0
         peak = [0.0, 0.0, 0.0]
+        motor = self.plant == "motor"
+        contact = [0, 0, 0]
         for _ in range(self.inner_steps):
             m0, m1, m2, b0, b1, b2 = self._belief.terms(x)
             tau = []
@@ -246,11 +306,16 @@ class ComputedTorqueBackend(Backend):
                 peak[j] = max(peak[j], abs(t))
                 tau.append(t)
             x = _rk4(self._plant, x, (tau[0], tau[1], tau[2]), h)
+            if motor:
+                _motor_limits(x, self._stops, contact)
             for j in range(3):  # the reference integrates the command exactly over the inner step
                 ref[j] += h * ref[3 + j] + 0.5 * h * h * a[j]
                 ref[3 + j] += h * a[j]
         self._x = x
-        return np.array(x), {"torque_peak": peak, "torque_saturated_steps": saturated}
+        info: dict[str, Any] = {"torque_peak": peak, "torque_saturated_steps": saturated}
+        if motor:
+            info["contact"] = np.array(contact, dtype=np.int8)
+        return np.array(x), info
 
 
 class ParameterMismatchBackend(ComputedTorqueBackend):

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from reachboom_gym.backends.base import Backend
 from reachboom_gym.config import OBS_SLICES
 from reachboom_gym.model import forward_kinematics
-from reachboom_gym.perturbations.backends import BackendDecorator, FloatArray, _require_accel
+from reachboom_gym.perturbations.backends import BackendDecorator, FloatArray, _require_accel, find_backend
 
 DEFAULT_KNOTS = 9
 
@@ -235,19 +235,20 @@ class EncoderSensing(gym.Wrapper[Any, Any, Any, Any]):
     is a *measurement* error: the policy sees the length that the best single (direction-blind)
     calibration gives, the band's centre m + level * c(s), and its rate (and p_ee from them), while the
     env judges success, reward and limits on the true length d, which sits up to level * w(s) below
-    (deploying) or above (retracting) that reading. Use it around an env whose backend is a
-    :class:`HysteresisBackend`.
+    (deploying) or above (retracting) that reading. Use it around an env whose backend is, or
+    decorates, a :class:`HysteresisBackend`.
 
     Args:
-        env: the env (its ``unwrapped.backend`` is a :class:`HysteresisBackend`).
+        env: the env (a :class:`HysteresisBackend` in its ``unwrapped.backend``'s decorator chain).
     """
 
     def __init__(self, env: gym.Env[Any, Any]) -> None:
         super().__init__(env)
         backend = env.unwrapped.backend  # type: ignore[attr-defined]
-        if not isinstance(backend, HysteresisBackend):
+        hysteresis = find_backend(backend, HysteresisBackend)
+        if hysteresis is None:
             raise ValueError(f"EncoderSensing needs a HysteresisBackend, got {type(backend).__name__}")
-        self.hysteresis = backend
+        self.hysteresis = hysteresis
 
     def _encoder(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
         o = np.asarray(obs, dtype=np.float64).copy()

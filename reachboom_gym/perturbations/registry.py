@@ -1,10 +1,14 @@
 """The perturbation catalogue: name -> what it does, what its level means, the default grid levels.
 
-``make_env(name, level, seed)`` builds ``ReachBoom-v0`` (or another id) with the perturbation applied,
-as a backend decorator passed through the env's ``backend=`` argument and/or Gymnasium wrappers, all
-under a :class:`~reachboom_gym.perturbations.wrappers.PerturbationSeeder`. Level 0 is always the
-nominal plant: no decorator and no wrapper but the seeder, so the env behaves exactly as
-``gym.make(env_id)``.
+``make_env(name, level, seed)`` builds ``ReachBoom-v0`` (or another id) with the perturbation applied;
+``make_env([(name, level), ...], seed=seed)`` composes several. Plant-side parts are backends: a
+``plant`` stage perturbation replaces the simulated plant, the others decorate the backend beneath
+them (the env's own simulator or any ``backend=`` given, hardware included), stacked in the physical
+order of :data:`PLANT_STAGES` whatever the order they were listed in; sensor-side parts are Gymnasium
+observation wrappers outside the env, in the order of :data:`SENSOR_STAGES`; all under a
+:class:`~reachboom_gym.perturbations.wrappers.PerturbationSeeder`. Level 0 is always the nominal
+plant: no decorator and no wrapper but the seeder, so the env behaves exactly as ``gym.make(env_id)``.
+:func:`parse_perturbations` reads the command line's ``delay=2,sensor_noise=0.003``.
 
 Two grids per perturbation. ``Perturbation.levels`` is the default study's *envelope*: levels tied to
 a hardware fact (the XL430's encoder and speed, the prototype's measured hysteresis, the bus latency,
@@ -17,14 +21,13 @@ reported by the study next to the envelope (so a level that left the envelope is
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 
 from reachboom_gym.backends.base import Backend
-from reachboom_gym.backends.sim import SimBackend
 from reachboom_gym.config import EnvConfig
 from reachboom_gym.perturbations.backends import (
     ComputedTorqueBackend,
@@ -43,8 +46,21 @@ from reachboom_gym.perturbations.wrappers import (
     SensorNoise,
 )
 
-BackendBuilder = Callable[[float, EnvConfig], Backend]
+PlantBuilder = Callable[[float, EnvConfig], Backend]
+DecoratorBuilder = Callable[[float, EnvConfig, Backend], Backend]
 WrapperBuilder = Callable[[float, EnvConfig, gym.Env[Any, Any]], gym.Env[Any, Any]]
+
+#: Where each perturbation acts, from the plant outward: a composed env applies its backend parts in
+#: this order, innermost first, whatever order they were given in, and takes at most one per stage.
+#: ``plant``: the simulated plant itself is replaced (the torque plant behind a computed-torque loop);
+#: ``motor``: the deployer's speed cap; ``friction``: joint friction, on the motor side; ``push``: an
+#: impulse on the end effector (it resets the plant beneath it to the pushed state, so it sits below the
+#: stateful parts); ``boom``: the extend/retract hysteresis between the deployer and the tip; ``bus``:
+#: the actuation delay, outermost (a command waits on the bus before anything acts on it).
+PLANT_STAGES: tuple[str, ...] = ("plant", "motor", "friction", "push", "boom", "bus")
+#: The observation side, innermost first: the ``boom`` length read through the deployer's encoder,
+#: measurement ``noise``, then the encoder's ``resolution`` (the reading the controller gets is digital).
+SENSOR_STAGES: tuple[str, ...] = ("boom", "noise", "resolution")
 
 
 @dataclass(frozen=True)
@@ -58,8 +74,11 @@ class Perturbation:
         levels: the default grid's levels, the envelope (all nonzero; level 0 is the shared nominal
             cell).
         level_range: accepted [min, max] of the level.
+        stage: where it acts (:data:`PLANT_STAGES`, :data:`SENSOR_STAGES`): the composition order, and
+            two perturbations of one stage do not compose.
         integer: the level must be an integer.
-        backend: builds the plant for (level > 0, config), or None.
+        plant: builds the simulated plant for (level > 0, config), replacing the env's, or None.
+        backend: decorates the backend beneath it for (level > 0, config, inner), or None.
         wrapper: wraps the env for (level > 0, config, env), or None.
         stress_levels: the breaking-point levels beyond the envelope.
         envelope_note: why the envelope ends where it does (and what the stress levels are).
@@ -70,8 +89,10 @@ class Perturbation:
     level_meaning: str
     levels: tuple[float, ...]
     level_range: tuple[float, float]
+    stage: str
     integer: bool = False
-    backend: BackendBuilder | None = None
+    plant: PlantBuilder | None = None
+    backend: DecoratorBuilder | None = None
     wrapper: WrapperBuilder | None = None
     stress_levels: tuple[float, ...] = ()
     envelope_note: str = ""
@@ -88,48 +109,51 @@ class Perturbation:
         return lv
 
 
-def _sim(config: EnvConfig) -> SimBackend:
-    return SimBackend(config.params, config.dynamics, config.dt, config.substeps)
+def _plant_kind(config: EnvConfig) -> str:
+    """The env's plant (``"motor"`` or ``"ideal"``; configs without the field are the ideal plant)."""
+    return str(getattr(config, "plant", "ideal"))
 
 
 def _torque_plant(level: float, config: EnvConfig) -> Backend:
     p = config.params
     s = 1.0 - level
     belief = p.replace(boom_density=p.boom_density * s, ee_mass=p.ee_mass * s, gravity=p.gravity * s)
-    return ComputedTorqueBackend(p, belief, config.dt)
+    return ComputedTorqueBackend(p, belief, config.dt, plant=_plant_kind(config))
 
 
 def _param_mismatch(level: float, config: EnvConfig) -> Backend:
-    return ParameterMismatchBackend(level, config.params, dt=config.dt)
+    return ParameterMismatchBackend(level, config.params, dt=config.dt, plant=_plant_kind(config))
 
 
 def _gravity_mismatch(level: float, config: EnvConfig) -> Backend:
     p = config.params
-    return ComputedTorqueBackend(p.replace(gravity=p.gravity * (1.0 + level)), p, config.dt)
-
-
-def _friction(level: float, config: EnvConfig) -> Backend:
-    u = config.u_max_array
-    qd = config.params.qd_max
-    return FrictionBackend(
-        _sim(config), viscous=[level * a / v for a, v in zip(u, qd, strict=True)], coulomb=level * u
+    return ComputedTorqueBackend(
+        p.replace(gravity=p.gravity * (1.0 + level)), p, config.dt, plant=_plant_kind(config)
     )
 
 
-def _delay(level: float, config: EnvConfig) -> Backend:
-    return DelayBackend(_sim(config), int(level))
+def _friction(level: float, config: EnvConfig, inner: Backend) -> Backend:
+    u = config.u_max_array
+    qd = config.params.qd_max
+    return FrictionBackend(
+        inner, viscous=[level * a / v for a, v in zip(u, qd, strict=True)], coulomb=level * u
+    )
 
 
-def _deploy_rate(level: float, config: EnvConfig) -> Backend:
-    return DeployRateBackend(_sim(config), config.params.qd_max[2] / level)
+def _delay(level: float, config: EnvConfig, inner: Backend) -> Backend:
+    return DelayBackend(inner, int(level))
 
 
-def _hysteresis(level: float, config: EnvConfig) -> Backend:
-    return HysteresisBackend(_sim(config), level, (config.params.d_min, config.params.d_max))
+def _deploy_rate(level: float, config: EnvConfig, inner: Backend) -> Backend:
+    return DeployRateBackend(inner, config.params.qd_max[2] / level)
 
 
-def _push(level: float, config: EnvConfig) -> Backend:
-    return PushBackend(_sim(config), level, config.params)
+def _hysteresis(level: float, config: EnvConfig, inner: Backend) -> Backend:
+    return HysteresisBackend(inner, level, (config.params.d_min, config.params.d_max))
+
+
+def _push(level: float, config: EnvConfig, inner: Backend) -> Backend:
+    return PushBackend(inner, level, config.params)
 
 
 def _encoder(level: float, config: EnvConfig, env: gym.Env[Any, Any]) -> gym.Env[Any, Any]:
@@ -157,7 +181,8 @@ PERTURBATIONS: dict[str, Perturbation] = {
             "accel plant for the lagrangian one under the env's gravity (the study: Mars)",
             (0.1, 0.25, 0.5),
             (0.0, 0.99),
-            backend=_torque_plant,
+            stage="plant",
+            plant=_torque_plant,
             stress_levels=(0.75, 0.9),
             envelope_note="up to a 50 % error of every inner-loop parameter; 75 and 90 % are stress levels",
         ),
@@ -168,7 +193,8 @@ PERTURBATIONS: dict[str, Perturbation] = {
             "computed-torque plant whose inner loop keeps the nominal values",
             (0.1, 0.2, 0.3),
             (0.0, 0.99),
-            backend=_param_mismatch,
+            stage="plant",
+            plant=_param_mismatch,
             stress_levels=(0.5, 0.7),
             envelope_note="the issue's +-30 %; 50 and 70 % are stress levels",
         ),
@@ -180,7 +206,8 @@ PERTURBATIONS: dict[str, Perturbation] = {
             "param_mismatch's mass error), +1.636 = an Earth plant (a Mars-tuned boom in an Earth lab)",
             (-1.0, -0.565, 0.3),
             (-1.0, 3.0),
-            backend=_gravity_mismatch,
+            stage="plant",
+            plant=_gravity_mismatch,
             stress_levels=(1.0, 1.636),
             envelope_note="an Earth plant (+1.636, in the envelope until this study) left it: the XL430s "
             "cannot hold the goal at rest for 4 of the 20 suite goals there (|G(q_goal)| above the stall "
@@ -194,6 +221,7 @@ PERTURBATIONS: dict[str, Perturbation] = {
             "costs another level * u_max at the joint speed limit",
             (0.1, 0.25, 0.5),
             (0.0, 1.0),
+            stage="friction",
             backend=_friction,
             stress_levels=(0.75, 0.9),
             envelope_note="up to half the actuator limit lost to Coulomb friction; 0.75 and 0.9 are "
@@ -206,6 +234,7 @@ PERTURBATIONS: dict[str, Perturbation] = {
             "0.01 = 1 cm / 10 mrad (vision-grade)",
             (0.001, 0.003, 0.01),
             (0.0, 0.1),
+            stage="noise",
             wrapper=_noise,
             stress_levels=(0.03, 0.1),
             envelope_note="up to a vision-grade joint estimate; 3 and 10 cm / mrad are stress levels",
@@ -217,6 +246,7 @@ PERTURBATIONS: dict[str, Perturbation] = {
             "0.169 m/turn deployer): 1 = the hardware, 4 = a 1024-tick encoder (and 0.92 rpm rate steps)",
             (1.0, 2.0, 4.0),
             (0.0, 1000.0),
+            stage="resolution",
             wrapper=_quantize,
             stress_levels=(8.0, 16.0),
             envelope_note="up to a 1024-tick encoder; 512- and 256-tick encoders are stress levels",
@@ -228,6 +258,7 @@ PERTURBATIONS: dict[str, Perturbation] = {
             "a few tens of ms, so 1 period covers the hardware and 3 is a slow (e.g. relayed) link",
             (1.0, 2.0, 3.0),
             (0.0, 50.0),
+            stage="bus",
             integer=True,
             backend=_delay,
             stress_levels=(5.0, 8.0),
@@ -240,6 +271,7 @@ PERTURBATIONS: dict[str, Perturbation] = {
             "half of it at level 2); level 0 = no cap",
             (1.0, 1.5, 2.0),
             (0.0, 100.0),
+            stage="motor",
             backend=_deploy_rate,
             stress_levels=(3.0, 4.0),
             envelope_note="down to half the no-load speed (a loaded deployer); a third and a quarter "
@@ -252,6 +284,7 @@ PERTURBATIONS: dict[str, Perturbation] = {
             "and retracting at the same motor position)",
             (0.25, 0.5, 1.0),
             (0.0, 5.0),
+            stage="boom",
             backend=_hysteresis,
             stress_levels=(2.0, 3.0),
             envelope_note="up to the measured prototype (level 1); twice its band (2, in the envelope "
@@ -265,6 +298,7 @@ PERTURBATIONS: dict[str, Perturbation] = {
             "direction-blind calibration) while success is judged at the tip: a +-half-band reading error",
             (0.25, 0.5, 1.0),
             (0.0, 5.0),
+            stage="boom",
             backend=_hysteresis,
             wrapper=_encoder,
             stress_levels=(2.0, 3.0),
@@ -283,6 +317,7 @@ PERTURBATIONS: dict[str, Perturbation] = {
             "0.075 rad/s^2)",
             (0.003, 0.006, 0.012),
             (0.0, 1.0),
+            stage="push",
             backend=_push,
             stress_levels=(0.03, 0.1, 0.3),
             envelope_note="the envelope ends below brakeable_impulse (perturbations.bounds): 0.0130 N*s "
@@ -312,42 +347,162 @@ def get_perturbation(name: str) -> Perturbation:
         ) from None
 
 
-def make_env(
-    name: str, level: float, seed: int = 0, env_id: str = "ReachBoom-v0", **env_kwargs: Any
-) -> gym.Env[Any, Any]:
-    """``gym.make(env_id, **env_kwargs)`` with perturbation ``name`` at ``level`` (seeded by ``seed``).
+#: A perturbation spec: one (name, level), or several to compose (``[("delay", 1), ("push", 0.01)]``).
+Spec = str | Sequence[tuple[str, float]] | Mapping[str, float]
 
-    ``name="nominal"`` (level 0) and any level 0 give the unperturbed env (under the seeder).
+
+def resolve_perturbations(
+    perturbations: Spec, level: float | None = None
+) -> list[tuple[Perturbation, float]]:
+    """The active parts of a spec, validated, in composition order (:data:`PLANT_STAGES`).
+
+    Args:
+        perturbations: a name (with ``level``), a sequence of (name, level) pairs or a mapping name ->
+            level. ``"nominal"`` (level 0) and parts at level 0 are dropped.
+        level: the level of a single ``name``; must be None otherwise.
 
     Raises:
-        ValueError: unknown name, level out of range, a ``backend`` in ``env_kwargs`` (the perturbation
-            owns the plant), or a plant perturbation on a model it does not act on.
+        ValueError: an unknown name or an out-of-range level (the accepted ones named), a name given
+            twice, two perturbations of one stage (e.g. two plant models), or a malformed spec.
+    """
+    if isinstance(perturbations, str):
+        if level is None:
+            raise ValueError(f"give the level of perturbation {perturbations!r}")
+        pairs: list[tuple[str, float]] = [(perturbations, level)]
+    else:
+        if level is not None:
+            raise ValueError(f"level={level!r} goes with a single name; a list carries its levels")
+        items = perturbations.items() if isinstance(perturbations, Mapping) else perturbations
+        try:
+            pairs = [(str(n), lv) for n, lv in items]
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"perturbations must be a name, (name, level) pairs or a name -> level mapping, got "
+                f"{perturbations!r}"
+            ) from None
+    seen: dict[str, str] = {}
+    active: list[tuple[Perturbation, float]] = []
+    for name, lv in pairs:
+        if name in seen:
+            raise ValueError(f"perturbation {name!r} is given twice")
+        if name == "nominal":
+            if float(lv) != 0.0:
+                raise ValueError(f"the nominal cell has level 0, got {lv!r}")
+            seen[name] = ""
+            continue
+        pert = get_perturbation(name)
+        checked = pert.check_level(lv)
+        other = next((n for n, st in seen.items() if st == pert.stage), None)
+        if other is not None:
+            raise ValueError(
+                f"perturbations {other!r} and {name!r} both act at the {pert.stage!r} stage and do not "
+                f"compose; give one of them"
+            )
+        seen[name] = pert.stage
+        if checked != 0.0:
+            active.append((pert, checked))
+    order = {st: i for i, st in enumerate(PLANT_STAGES)}
+    return sorted(active, key=lambda pl: order.get(pl[0].stage, len(order)))
+
+
+def parse_perturbations(text: str) -> list[tuple[str, float]]:
+    """``"delay=2,sensor_noise=0.003"`` -> ``[("delay", 2.0), ("sensor_noise", 0.003)]`` (validated).
+
+    Raises:
+        ValueError: a part that is not ``name=level`` (number), or what :func:`resolve_perturbations`
+            refuses.
+    """
+    pairs: list[tuple[str, float]] = []
+    for part in (p.strip() for p in text.split(",")):
+        name, sep, value = part.partition("=")
+        try:
+            lv = float(value)
+        except ValueError:
+            lv = math.nan
+        if not sep or not name.strip() or not math.isfinite(lv):
+            raise ValueError(
+                f"bad perturbation {part!r} in {text!r}: expected name=level[,name=level...] with names "
+                f"from {perturbation_names()}"
+            )
+        pairs.append((name.strip(), lv))
+    resolve_perturbations(pairs)
+    return pairs
+
+
+def format_perturbations(pairs: Sequence[tuple[str, float]]) -> str:
+    """The spec string of (name, level) pairs, ``"delay=2,sensor_noise=0.003"`` (parses back)."""
+    return ",".join(f"{n}={float(lv):g}" for n, lv in pairs)
+
+
+def make_env(
+    perturbations: Spec,
+    level: float | None = None,
+    seed: int = 0,
+    env_id: str = "ReachBoom-v0",
+    **env_kwargs: Any,
+) -> gym.Env[Any, Any]:
+    """``gym.make(env_id, **env_kwargs)`` with perturbations applied, their random parts seeded by ``seed``.
+
+    ``make_env("delay", 2)`` applies one; ``make_env([("delay", 1), ("sensor_noise", 0.003),
+    ("param_mismatch", 0.3)])`` composes several. Whatever their order in the list, the backend parts
+    are stacked by stage (:data:`PLANT_STAGES`: the plant, then the deployer's cap, friction, the push,
+    the hysteresis, the bus delay outermost) over the env's backend (the ``backend=`` given, or the
+    simulator the env would build), and the observation wrappers by :data:`SENSOR_STAGES` outside the
+    env. ``"nominal"`` (level 0) and any level 0 leave the env unperturbed (under the seeder).
+
+    ``info["perturbation"]`` names it: ``{"name", "level"}`` for one perturbation, ``{"name": spec
+    string, "parts": [{"name", "level"}, ...]}`` for several.
+
+    Raises:
+        ValueError: what :func:`resolve_perturbations` refuses; a ``plant`` stage perturbation (it
+            replaces the plant with the simulated torque plant) with a ``backend``; a decorator on a
+            backend whose model it does not act on.
     """
     import reachboom_gym  # noqa: F401  (registers the envs)
+    from reachboom_gym.envs.task import make_backend
 
-    if name == "nominal":
-        if float(level) != 0.0:
-            raise ValueError(f"the nominal cell has level 0, got {level!r}")
-        pert, lv = None, 0.0
-    else:
-        pert = get_perturbation(name)
-        lv = pert.check_level(level)
-    if "backend" in env_kwargs and pert is not None and pert.backend is not None and lv != 0:
-        raise ValueError(f"perturbation {name!r} builds the plant; do not pass backend=")
-    parts: list[Any] = []
+    parts = resolve_perturbations(perturbations, level)
     kwargs = dict(env_kwargs)
-    if pert is not None and lv != 0 and pert.backend is not None:
-        build = pert.backend
+    given = kwargs.pop("backend", None)
+    plant = [(p.name, p.plant, lv) for p, lv in parts if p.plant is not None]
+    if plant and given is not None:
+        raise ValueError(
+            f"perturbation {plant[0][0]!r} replaces the plant with a simulated torque plant; it cannot "
+            f"run over backend={given!r}"
+        )
+    decorators = [(p.backend, lv) for p, lv in parts if p.backend is not None]
+    built: list[Backend] = []
+    if plant or decorators:
 
         def factory(config: EnvConfig) -> Backend:
-            b = build(lv, config)
-            parts.append(b)
+            b = plant[0][1](plant[0][2], config) if plant else make_backend(given, config)
+            for decorate, lv in decorators:
+                b = decorate(lv, config, b)
+            built.append(b)
             return b
 
         kwargs["backend"] = factory
+    elif given is not None:
+        kwargs["backend"] = given
     env: gym.Env[Any, Any] = gym.make(env_id, **kwargs)
-    if pert is not None and lv != 0 and pert.wrapper is not None:
-        env = pert.wrapper(lv, env.unwrapped.config, env)  # type: ignore[attr-defined]
-        if callable(getattr(env, "reseed", None)):
-            parts.append(env)
-    return PerturbationSeeder(env, parts, seed, {"name": name, "level": lv})
+    seeded: list[Any] = [b for b in built[-1:] if callable(getattr(b, "reseed", None))]
+    order = {st: i for i, st in enumerate(SENSOR_STAGES)}
+    for p, lv in sorted(parts, key=lambda pl: order.get(pl[0].stage, -1)):
+        if p.wrapper is not None:
+            env = p.wrapper(lv, env.unwrapped.config, env)  # type: ignore[attr-defined]
+            if callable(getattr(env, "reseed", None)):
+                seeded.append(env)
+    return PerturbationSeeder(env, seeded, seed, _description(perturbations, level, parts))
+
+
+def _description(perturbations: Spec, level: float | None, parts: list[tuple[Perturbation, float]]) -> dict:
+    """``info["perturbation"]`` of :func:`make_env`."""
+    if isinstance(perturbations, str):
+        return {"name": perturbations, "level": float(level) if level is not None else 0.0}
+    if len(parts) == 1:
+        return {"name": parts[0][0].name, "level": parts[0][1]}
+    pairs = [(p.name, lv) for p, lv in parts]
+    return {
+        "name": format_perturbations(pairs) or "nominal",
+        "parts": [{"name": n, "level": lv} for n, lv in pairs],
+    }
