@@ -2,25 +2,31 @@
 
 Usage::
 
-    python scripts/robustness.py                                  # the default grid, local processes
+    python scripts/robustness.py                                  # the default grids, local processes
     python scripts/robustness.py --ray-address local              # the same on a private Ray instance
     python scripts/robustness.py --ray-address HOST:PORT          # ... or on a cluster
     python scripts/robustness.py --policies mpc,pd --perturbations delay,push --goals 5 --out-dir out/r
+    python scripts/robustness.py --policies mpc_robust --perturbations none \
+        --perturb delay=2,sensor_noise=0.003,param_mismatch=0.3 --perturb friction=0.25,push=0.012
 
 Finished cells are appended to ``--cells`` (default ``<out-dir>/robustness_cells.jsonl``) as they
 arrive; running the same command again resumes (``--fresh`` starts over). Learned policies:
 ``--learned PATH`` (repeatable), or ``learned:NAME`` in ``--policies`` (the default set has the shipped
 ``learned:distilled_mpc`` and ``learned:ppo``).
 
+Three grids: the *envelope* (every perturbation at its default levels, ``--perturbations`` chooses
+which, ``none`` for only the nominal cell, ``--levels`` one set of levels for all of them); the
+*combined* cells, several perturbations at once (``--perturb name=level,name=level``, repeatable,
+replaces the default combinations; ``--no-combined`` skips them; the parts are stacked in their
+physical order whatever the order given); the breaking-point *stress grid* for ``--stress-policies``
+(default: the SCP-MPC variants among ``--policies``; ``--no-stress`` or ``--levels`` skips it).
+
 It writes ``robustness.json``, ``robustness.md`` (every metric) and ``robustness_summary.md`` (the
 compact tables spliced into the docs by ``scripts/update_readme.py``) to ``--out-dir`` and the PNGs to
 ``--fig-dir``: by default ``out/robustness/`` and ``out/robustness/figures/`` (git-ignored); ``--docs``
 writes the tracked ``docs/results/`` and ``docs/figures/`` instead (cells in the git-ignored
-``docs/results/robustness_cells.jsonl``). Besides the default grid (the envelope) the study runs the
-breaking-point *stress grid* for ``--stress-policies`` (default: the SCP-MPC variants among
-``--policies``); ``--no-stress`` skips it, and so does ``--levels`` (one set of levels for every chosen
-perturbation). Both default grids: 489 cells, ~13 min of wall time in the run that
-``docs/results/robustness.md`` records.
+``docs/results/robustness_cells.jsonl``). The envelope and stress grids of 11 policies: 489 cells,
+~13 min of wall time on 2 cores in the run that ``docs/results/robustness.md`` records.
 """
 
 from __future__ import annotations
@@ -31,7 +37,9 @@ import time
 from pathlib import Path
 
 from reachboom_gym import cli
+from reachboom_gym.perturbations import parse_perturbations
 from studies.robustness import (
+    DEFAULT_COMBINED,
     DEFAULT_ENV_KWARGS,
     DEFAULT_POLICIES,
     StudyConfig,
@@ -55,12 +63,15 @@ def _floats(text: str) -> tuple[float, ...]:
 
 
 def build_config(args: argparse.Namespace) -> StudyConfig:
-    """The study config of the parsed arguments."""
+    """The study config of the parsed arguments (``ValueError`` names a bad value)."""
     grid = default_grid()
-    names = [n for n in args.perturbations.split(",") if n] if args.perturbations else list(grid)
+    if args.perturbations == "none":
+        names: list[str] = []
+    else:
+        names = [n for n in args.perturbations.split(",") if n] if args.perturbations else list(grid)
     unknown = sorted(set(names) - set(grid))
     if unknown:
-        raise ValueError(f"unknown perturbations {unknown}; accepted: {sorted(grid)}")
+        raise ValueError(f"unknown perturbations {unknown}; accepted: {sorted(grid)} or none")
     chosen = {n: (args.levels if args.levels else grid[n]) for n in names}
     policies = [p for p in args.policies.split(",") if p] + [f"learned:{p}" for p in args.learned]
     stress = {} if args.levels or args.no_stress else {n: v for n, v in stress_grid().items() if n in names}
@@ -68,6 +79,7 @@ def build_config(args: argparse.Namespace) -> StudyConfig:
         stress_policies = list(default_stress_policies(policies))
     else:
         stress_policies = [p for p in args.stress_policies.split(",") if p]
+    combined = [tuple(parse_perturbations(t)) for t in args.perturb] if args.perturb else DEFAULT_COMBINED
     env_kwargs = dict(DEFAULT_ENV_KWARGS)
     if args.gravity is not None:
         env_kwargs["gravity"] = args.gravity
@@ -76,6 +88,7 @@ def build_config(args: argparse.Namespace) -> StudyConfig:
         grid=chosen,
         stress_grid=stress if stress_policies else {},
         stress_policies=tuple(stress_policies),
+        combined=() if args.no_combined else tuple(combined),
         goals=args.goals,
         goal_seed=args.goal_seed,
         perturbation_seed=args.perturbation_seed,
@@ -98,8 +111,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--stress-policies", default=None, help="policies of the stress grid (default: the MPC variants run)"
     )
     ap.add_argument("--no-stress", action="store_true", help="skip the breaking-point stress grid")
-    ap.add_argument("--perturbations", default="", help="comma-separated (default: all)")
+    ap.add_argument("--perturbations", default="", help="comma-separated (default: all; none: no envelope)")
     ap.add_argument("--levels", type=_floats, default=None, help="levels for every chosen perturbation")
+    ap.add_argument(
+        "--perturb",
+        action="append",
+        default=[],
+        metavar="NAME=LEVEL,...",
+        help="a combined cell, e.g. delay=2,sensor_noise=0.003 (repeatable; replaces the default ones)",
+    )
+    ap.add_argument("--no-combined", action="store_true", help="skip the combined cells")
     ap.add_argument("--goals", type=int, default=20)
     ap.add_argument("--goal-seed", type=int, default=0)
     ap.add_argument("--perturbation-seed", type=int, default=0)
@@ -133,14 +154,16 @@ def output_paths(args: argparse.Namespace) -> dict[str, Path]:
     return {"dir": out, "figures": figs, "cells": cells}
 
 
+def _console_order(cell: tuple[str, float | None]) -> tuple[bool, bool, str, float]:
+    name, lv = cell
+    return (name != "nominal", lv is None, name, 0.0 if lv is None else lv)
+
+
 @cli.main
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
-    try:
-        cfg = build_config(args)
-    except ValueError as e:
-        ap.error(str(e))
+    cfg = build_config(args)  # a bad value: ValueError, one line through cli.main
     learned = [p for p in cfg.policies if p.startswith("learned:")]
     if learned:  # fail before the study starts, not at its first learned cell
         cli.require("stable_baselines3", f"running {', '.join(learned)}")
@@ -162,9 +185,10 @@ def main(argv: list[str] | None = None) -> int:
         summary_path=out_dir / "robustness_summary.md",
         summary_root=ROOT if args.docs and args.summary_root == Path(".") else args.summary_root,
     )
-    print(f"{'perturbation':<18}{'level':>8}  " + "  ".join(f"{p[:16]:>16}" for p in cfg.policies))
-    keys = sorted({(r["perturbation"], r["level"]) for r in study.rows}, key=lambda k: (k[0] != "nominal", k))
-    for name, lv in keys:
+    cells = sorted({(r["perturbation"], r["level"]) for r in study.rows}, key=_console_order)
+    width = max(18, *(len(n) + 2 for n, _ in cells))
+    print(f"{'perturbation':<{width}}{'level':>8}  " + "  ".join(f"{p[:16]:>16}" for p in cfg.policies))
+    for name, lv in cells:
         vals = []
         for p in cfg.policies:
             try:
@@ -172,8 +196,9 @@ def main(argv: list[str] | None = None) -> int:
             except KeyError:  # a stress cell of a policy not on the stress grid
                 vals.append("–")
                 continue
-            vals.append(f"{r['success_rate']:>6.0%} lim{r['limit_violation_episodes']:>3d}")
-        print(f"{name:<18}{lv:>8g}  " + "  ".join(f"{v:>16}" for v in vals))
+            bad = round(r["failure_rate"] * r["episodes"])
+            vals.append(f"{r['success_rate']:>6.0%} viol{bad:>3d}")
+        print(f"{name:<{width}}{'' if lv is None else f'{lv:g}':>8}  " + "  ".join(f"{v:>16}" for v in vals))
     print(f"{len(study.rows)} cells in {wall:.1f} s; wrote " + ", ".join(str(p) for p in written))
     return 0
 

@@ -155,10 +155,12 @@ def stress_grid() -> dict[str, tuple[float, ...]]:
 
 
 def combination_label(parts: Sequence[Sequence[Any]]) -> str:
-    """A combined cell's name: its spec in the command line's syntax, ``delay=1,sensor_noise=0.003``."""
-    from reachboom_gym.perturbations import format_perturbations
+    """A combined cell's name: its spec in the command line's syntax, in composition (stage) order,
+    ``delay=1,sensor_noise=0.003``."""
+    from reachboom_gym.perturbations import format_perturbations, resolve_perturbations
 
-    return format_perturbations([(str(n), float(lv)) for n, lv in parts])
+    resolved = resolve_perturbations([(str(n), float(lv)) for n, lv in parts])
+    return format_perturbations([(p.name, lv) for p, lv in resolved])
 
 
 @dataclass(frozen=True)

@@ -209,3 +209,40 @@ def test_bad_arguments_raise() -> None:
         ParameterMismatchBackend(1.5)
     with pytest.raises(ValueError, match="inner_steps"):
         ComputedTorqueBackend(inner_steps=0)
+
+
+def test_the_motor_torque_plant_holds_its_stops_and_saturates_its_speeds() -> None:
+    """plant='motor': a boom heavier than the inner loop believes sags onto d_min and is held there
+    (contact -1 on d3, no rate into the stop); the ideal plant sinks through it. Rates never pass the
+    motors' no-load speeds."""
+    from reachboom_gym.perturbations.backends import qd_saturation
+
+    heavy = MARS.replace(boom_density=MARS.boom_density * 1.3, ee_mass=MARS.ee_mass * 1.3)
+    start = np.array([0.0, 0.0, MARS.d_min, 0.0, 0.0, 0.0])
+    ideal = ComputedTorqueBackend(heavy, MARS, dt=0.1)
+    motor = ComputedTorqueBackend(heavy, MARS, dt=0.1, plant="motor")
+    ideal.reset(start)
+    motor.reset(start)
+    xi, info_i = ideal.step(np.zeros(3))
+    xm, info_m = motor.step(np.zeros(3))
+    assert xi[2] < MARS.d_min and "contact" not in info_i
+    assert xm[2] == MARS.d_min and xm[5] >= 0.0
+    assert info_m["contact"].dtype == np.int8 and info_m["contact"].tolist() == [0, 0, -1]
+    # lifted off the stop, the contact clears
+    for _ in range(5):
+        xm, info_m = motor.step(np.array([0.0, 0.0, 0.5]))
+    assert xm[2] > MARS.d_min and info_m["contact"].tolist() == [0, 0, 0]
+    # a gimbal driven hard in zero-g: the ideal plant passes the no-load speed, the motor plant does not
+    zero = BoomParams.with_gravity("zero")
+    sat = qd_saturation(zero)
+    fast_i = ComputedTorqueBackend(zero, zero, dt=0.1, omega=20.0)
+    fast_m = ComputedTorqueBackend(zero, zero, dt=0.1, plant="motor")
+    for b in (fast_i, fast_m):
+        b.reset(np.array([-3.0, 0.0, 0.3, 0.0, 0.0, 0.0]))
+    peak_i = peak_m = 0.0
+    for _ in range(8):
+        peak_i = max(peak_i, fast_i.step(np.array([50.0, 0.0, 0.0]))[0][3])
+        peak_m = max(peak_m, fast_m.step(np.array([50.0, 0.0, 0.0]))[0][3])
+    assert peak_i > 1.2 * sat[0] and peak_m == pytest.approx(sat[0], rel=1e-12)
+    with pytest.raises(ValueError, match="plant must be one of"):
+        ComputedTorqueBackend(MARS, MARS, plant="soft")

@@ -7,9 +7,17 @@ import numpy as np
 import pytest
 
 import reachboom_gym  # noqa: F401
+from reachboom_gym.backends import SimBackend
 from reachboom_gym.config import OBS_SLICES
-from reachboom_gym.model import forward_kinematics
-from reachboom_gym.perturbations import PERTURBATIONS, get_perturbation, make_env, perturbation_names
+from reachboom_gym.model import BoomParams, forward_kinematics
+from reachboom_gym.perturbations import (
+    PERTURBATIONS,
+    format_perturbations,
+    get_perturbation,
+    make_env,
+    parse_perturbations,
+    perturbation_names,
+)
 from reachboom_gym.perturbations.wrappers import ENCODER_RESOLUTION_Q, ENCODER_RESOLUTION_QD
 
 ACTIONS = np.random.default_rng(0).uniform(-0.2, 1, size=(60, 3)) * np.array([0.075, 0.075, 0.5])
@@ -112,8 +120,118 @@ def test_bad_names_and_levels_raise() -> None:
         make_env("friction", -0.1)
     with pytest.raises(ValueError, match="nominal cell has level 0"):
         make_env("nominal", 1.0)
-    with pytest.raises(ValueError, match="builds the plant"):
-        make_env("push", 0.01, backend=None)
+    with pytest.raises(ValueError, match="replaces the plant"):
+        make_env("plant_model", 0.1, backend=SimBackend())
+    with pytest.raises(ValueError, match="give the level"):
+        make_env("delay")
+    with pytest.raises(ValueError, match="goes with a single name"):
+        make_env([("delay", 1)], 2)
+    with pytest.raises(ValueError, match="given twice"):
+        make_env([("delay", 1), ("delay", 2)])
+    with pytest.raises(
+        ValueError, match="'plant_model' and 'gravity_mismatch' both act at the 'plant' stage"
+    ):
+        make_env([("plant_model", 0.1), ("gravity_mismatch", 0.3)])
+    with pytest.raises(ValueError, match="'boom' stage"):
+        make_env({"hysteresis": 1.0, "hysteresis_encoder": 0.5})
+    with pytest.raises(ValueError, match=r"push level must be a number in \[0.0, 1.0\]"):
+        make_env([("delay", 1), ("push", 5.0)])
+    with pytest.raises(ValueError, match=r"name, \(name, level\) pairs"):
+        make_env([("delay",)])  # type: ignore[list-item]
+
+
+# ----------------------------------------------------------------------------------------- composition
+COMBO = [("sensor_noise", 0.003), ("push", 0.012), ("delay", 1.0), ("friction", 0.25)]
+
+
+def test_composition_is_the_stage_order_whatever_the_list_order() -> None:
+    a = make_env(COMBO, seed=4, **KW)
+    b = make_env(list(reversed(COMBO)), seed=4, **KW)
+    chain, x = [], a.unwrapped.backend
+    while x is not None:
+        chain.append(type(x).__name__)
+        x = getattr(x, "inner", None)
+    assert chain == ["DelayBackend", "PushBackend", "FrictionBackend", "SimBackend"]
+    for seed in (0, 1):
+        oa, sa = _rollout(a, seed)
+        ob, sb = _rollout(b, seed)
+        np.testing.assert_array_equal(oa, ob)
+        np.testing.assert_array_equal(sa, sb)
+    _, info = a.reset(seed=0)
+    assert info["perturbation"]["name"] == "friction=0.25,push=0.012,delay=1,sensor_noise=0.003"
+    assert [p["name"] for p in info["perturbation"]["parts"]] == ["friction", "push", "delay", "sensor_noise"]
+
+
+def test_a_composed_plant_is_the_decorators_stacked_by_hand() -> None:
+    """delay over friction over the simulator, built by make_env, is the hand-made stack step for step."""
+    from reachboom_gym.perturbations import DelayBackend, FrictionBackend
+
+    env = make_env([("friction", 0.25), ("delay", 2)], seed=0, **KW)
+    cfg = env.unwrapped.config
+    u, qd = np.asarray(cfg.u_max_array), np.asarray(cfg.params.qd_max)
+    hand = gym.make(
+        "ReachBoom-v0",
+        backend=lambda c: DelayBackend(
+            FrictionBackend(SimBackend(c.params, c.dynamics, c.dt), 0.25 * u / qd, 0.25 * u), 2
+        ),
+        **KW,
+    )
+    o1, s1 = _rollout(env)
+    o2, s2 = _rollout(hand)
+    np.testing.assert_array_equal(o1, o2)
+    np.testing.assert_array_equal(s1, s2)
+    # and each part acts: the stack differs from either perturbation alone
+    for single in (("friction", 0.25), ("delay", 2)):
+        alone = _rollout(make_env(*single, seed=0, **KW))[1]
+        n = min(len(alone), len(s1))
+        assert not np.array_equal(alone[:n], s1[:n]), single
+
+
+def test_decorators_run_over_a_given_backend() -> None:
+    given = SimBackend(BoomParams.with_gravity("mars"), "accel", 0.1)
+    env = make_env([("delay", 1), ("deploy_rate", 2.0)], backend=given, **KW)
+    assert env.unwrapped.backend.inner.inner is given
+    env.reset(seed=0)
+    for _ in range(40):
+        env.step(np.array([0.0, 0.0, 0.5]))
+    cap = env.unwrapped.config.params.qd_max[2] / 2.0
+    assert env.unwrapped.state[5] == pytest.approx(cap)  # the deployer's cap over the given plant
+    factory_env = make_env("push", 0.01, backend=lambda c: SimBackend(c.params, c.dynamics, c.dt), **KW)
+    assert isinstance(factory_env.unwrapped.backend.inner, SimBackend)
+    # with no perturbation the given backend is the env's, untouched
+    assert make_env("delay", 0, backend=given, **KW).unwrapped.backend is given
+
+
+def test_encoder_sensing_finds_the_hysteresis_beneath_other_parts() -> None:
+    env = make_env([("hysteresis_encoder", 1.0), ("delay", 1)], seed=0, **KW)
+    assert type(env.unwrapped.backend).__name__ == "DelayBackend"
+    obs, _ = _rollout(env)
+    # the reading is the band's centre, not the true (tip) length the env judges
+    env.reset(seed=3)
+    for _ in range(20):
+        obs, *_ = env.step(np.array([0.0, 0.0, 0.3]))
+    assert abs(float(obs[2]) - env.unwrapped.state[2]) > 0.01
+
+
+def test_a_single_part_list_is_the_single_form() -> None:
+    a, b = make_env("push", 0.012, seed=3, **KW), make_env([("push", 0.012), ("nominal", 0)], seed=3, **KW)
+    np.testing.assert_array_equal(_rollout(a, 5)[1], _rollout(b, 5)[1])
+    assert b.reset(seed=1)[1]["perturbation"] == {"name": "push", "level": 0.012}
+
+
+def test_parse_perturbations_reads_the_command_line_syntax() -> None:
+    pairs = parse_perturbations("delay=2, sensor_noise=0.003,param_mismatch=0.3")
+    assert pairs == [("delay", 2.0), ("sensor_noise", 0.003), ("param_mismatch", 0.3)]
+    assert parse_perturbations(format_perturbations(pairs)) == pairs
+    for bad, needle in (
+        ("delay", "name=level"),
+        ("delay=x", "name=level"),
+        ("delay=1,", "name=level"),
+        ("wind=1", "unknown perturbation"),
+        ("delay=0.5", "delay level"),
+    ):
+        with pytest.raises(ValueError, match=needle):
+            parse_perturbations(bad)
 
 
 def test_push_envelope_ends_below_the_brakeable_impulse_of_the_default_goal_region() -> None:

@@ -10,10 +10,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from reachboom_gym.perturbations import PERTURBATIONS
 from studies.robustness import (
+    DEFAULT_COMBINED,
     DEFAULT_POLICIES,
     DEFAULT_STRESS_POLICIES,
     StudyConfig,
+    combination_label,
     cvar,
     default_grid,
     make_study_policy,
@@ -21,6 +24,7 @@ from studies.robustness import (
     run_cell,
     run_study,
     stress_grid,
+    study_policies,
 )
 
 BUDGET = os.environ.get("REACHBOOM_BUDGET", "full")
@@ -40,8 +44,16 @@ def test_default_grid_is_big_enough() -> None:
     assert all(len(v) == 3 for v in cfg.grid.values())
     envelope = len(cfg.policies) * (1 + sum(len(v) for v in default_grid().values()))
     stress = len(cfg.stress_policies) * sum(len(v) for v in stress_grid().values())
-    assert len(cfg.cells()) == envelope + stress
+    combined = len(cfg.policies) * len(DEFAULT_COMBINED)
+    assert len(cfg.cells()) == envelope + combined + stress
     assert sum(c["grid"] == "stress" for c in cfg.cells()) == stress > 0
+    # at least three combinations of envelope levels, each of perturbations at their envelope levels
+    assert len(DEFAULT_COMBINED) >= 3
+    for combo in DEFAULT_COMBINED:
+        assert len(combo) >= 2 and all(lv in PERTURBATIONS[n].levels for n, lv in combo)
+    comb = [c for c in cfg.cells() if c["grid"] == "combined"]
+    assert len(comb) == combined and all("level" not in c for c in comb)
+    assert {c["perturbation"] for c in comb} == {combination_label(c) for c in DEFAULT_COMBINED}
     # the issue's policy set: open-loop SCP, SCP-MPC, PD raw and saturated, and the learned policies
     assert {"scp", "mpc", "mpc_robust", "pd", "pd_saturated", "learned:distilled_mpc", "learned:ppo"} <= set(
         DEFAULT_POLICIES
@@ -54,13 +66,32 @@ def test_default_grid_is_big_enough() -> None:
     assert all(c["policy"] == "pd_saturated" for c in StudyConfig(policies=("pd_saturated",)).cells())
 
 
-def test_the_target_is_95_percent_and_no_actuator_limit_violation() -> None:
-    cell = {"success_rate": 0.95, "limit_violation_steps": 0}
+def test_the_target_is_95_percent_and_zero_violations_of_any_kind() -> None:
+    cell = {"success_rate": 0.95, "failure_rate": 0.0, "limit_violation_steps": 0}
     assert meets_target(cell) and not meets_target({**cell, "success_rate": 0.9})
-    assert not meets_target({**cell, "limit_violation_steps": 1})
-    lost = {"success_rate": 0.9, "success_rate_recoverable": 1.0, "limit_violation_steps": 0}
-    assert not meets_target(lost) and meets_target(lost, winnable_only=True)
+    assert not meets_target({**cell, "failure_rate": 0.05})  # one episode with a violation, of any kind
+    lost = {"success_rate": 0.9, "success_rate_recoverable": 1.0, "failure_rate": 0.1}
+    assert not meets_target(lost) and not meets_target(lost, winnable_only=True)
+    assert meets_target({**lost, "failure_rate_recoverable": 0.0}, winnable_only=True)
     assert meets_target(cell, winnable_only=True)  # no bound judged: every episode counts
+
+
+def test_policy_lists_follow_the_registry(monkeypatch: pytest.MonkeyPatch) -> None:
+    import policies.registry as registry
+
+    assert study_policies() == DEFAULT_POLICIES
+    assert set(DEFAULT_STRESS_POLICIES) == {p for p in DEFAULT_POLICIES if p.startswith("mpc")}
+    monkeypatch.delitem(registry._REGISTRY, "mpc_kf", raising=False)
+    assert "mpc_kf" not in study_policies() and "learned:ppo" in study_policies()
+
+
+def test_combined_cells_are_checked() -> None:
+    with pytest.raises(ValueError, match="at least two perturbations"):
+        StudyConfig(combined=((("delay", 1.0),),))
+    with pytest.raises(ValueError, match="'plant' stage"):
+        StudyConfig(combined=((("plant_model", 0.1), ("param_mismatch", 0.1)),))
+    with pytest.raises(ValueError, match="repeat"):
+        StudyConfig(combined=((("delay", 1.0), ("push", 0.01)), (("push", 0.01), ("delay", 1.0))))
 
 
 def test_a_level_cannot_be_in_both_grids() -> None:
@@ -101,11 +132,15 @@ def test_small_study_end_to_end(tmp_path: Path) -> None:
         grid={"delay": (2.0,), "push": (0.03,)},
         stress_grid={"push": (0.3,)},
         stress_policies=("pd_saturated",),
+        combined=((("sensor_noise", 0.003), ("delay", 1.0)),),
         goals=goals,
     )
     study = run_study(cfg, tmp_path / "cells.jsonl", workers=2, progress=False)
-    assert len(study.rows) == 3 * 3 + 1
+    assert len(study.rows) == 3 * 4 + 1
     assert study.row("pd_saturated", "push", 0.3)["grid"] == "stress"
+    combo = study.row("mpc", "delay=1,sensor_noise=0.003")
+    assert combo["grid"] == "combined" and combo["level"] is None
+    assert combo["perturbations"] == [["sensor_noise", 0.003], ["delay", 1.0]]
     mpc = study.row("mpc", "nominal", 0.0)
     assert mpc["success_rate"] == 1.0 and mpc["limit_violation_steps"] == 0
     # the paper's raw PD asks for more than the actuators give; saturated PD never does
@@ -125,11 +160,15 @@ def test_small_study_end_to_end(tmp_path: Path) -> None:
     assert all(p.stat().st_size > 1000 for p in paths)
     md = (tmp_path / "r.md").read_text()
     assert "## Breaking points" in md and "| push | 0.3 |" in md and "*envelope*" in md
-    assert "### Where `mpc` breaks" in md and "| default | push | 0.03 | mpc |" in md
-    # the safety table counts the mpc cells without any violation, from the same rows
+    assert (
+        "| default | push | 0.03 | mpc |" in md
+        and "| combined | delay=1,sensor_noise=0.003 | – | mpc |" in md
+    )
+    assert "## Combined perturbations" in md and "| delay=1,sensor_noise=0.003 |" in md
+    # the violations table counts the mpc cells without any violation, from the same rows
     mpc_rows = [r for r in study.rows if r["policy"] == "mpc" and r["grid"] == "default"]
     clean = sum(r["failure_rate"] == 0.0 for r in mpc_rows)
-    assert "### Safety beyond the target" in md and f"| mpc | {clean} / {len(mpc_rows)} |" in md
+    assert "### Violations over the envelope" in md and f"| mpc | {clean} / {len(mpc_rows)} |" in md
 
 
 def test_physical_bounds_agree_with_what_happened() -> None:
@@ -187,7 +226,9 @@ def test_a_revised_policy_is_recomputed_not_resumed(tmp_path: Path, monkeypatch:
     import policies.registry as registry
     from studies.sweep import cell_key
 
-    cfg = StudyConfig(policies=("pd", "pd_saturated"), grid={"delay": (1.0,)}, stress_grid={}, goals=1)
+    cfg = StudyConfig(
+        policies=("pd", "pd_saturated"), grid={"delay": (1.0,)}, stress_grid={}, combined=(), goals=1
+    )
     first = run_study(cfg, tmp_path / "cells.jsonl", workers=1, progress=False)
     assert first.computed == 4
     keys = {c["policy"]: cell_key(c) for c in cfg.cells() if c["perturbation"] == "nominal"}
@@ -202,3 +243,70 @@ def test_a_revised_policy_is_recomputed_not_resumed(tmp_path: Path, monkeypatch:
     assert again.computed == 2 and len(again.rows) == 4
     # the study's own revised policy carries its version
     assert registry.policy_version("mpc_robust") == registry.POLICY_VERSIONS["mpc_robust"] >= 2
+
+
+def test_violations_of_every_kind_are_judged_on_the_true_state() -> None:
+    """Speed demand counts although the (saturating) plant kept the rate at its limit; a stop contact
+    counts although the state is in range."""
+    from reachboom_gym.model import BoomParams
+    from studies.robustness import violation_kinds
+
+    p = BoomParams()
+    vmax = p.qd_max[2]
+    states = np.zeros((3, 6))
+    states[:, 2] = 1.0
+    states[1:, 5] = [vmax - 0.01, vmax]  # the motor saturates the boom at exactly its limit
+    applied = np.array([[0.0, 0.0, 0.5 * 0.1 / 0.1], [0.0, 0.0, 0.5]])
+    k = violation_kinds(states, p, 0, applied, np.zeros((2, 3)), dt=0.1)
+    assert not k["over_speed"] and k["peak_speed_ratio"] == pytest.approx(1.0)
+    assert k["speed_demand"] and k["violation_steps"] == 1  # only the second command asks too much
+    assert not k["left_range"] and k["first_range_step"] is None
+    contact = np.array([[0, 0, 0], [0, 0, -1]])
+    k = violation_kinds(states, p, 0, np.zeros((2, 3)), contact, dt=0.1)
+    assert k["left_range"] and k["first_range_step"] == 2 and k["violation_steps"] == 1
+    assert not k["speed_demand"]
+    assert violation_kinds(states, p, violation_steps=2)["violation_steps"] == 2  # the env's flags count
+
+
+def test_a_sag_onto_the_stop_before_the_first_command_arrives_is_unwinnable() -> None:
+    """A heavier plant behind a one-period delay sags onto d_min at step 1 whatever the policy sends:
+    those episodes are flagged (early_contact), the others are not."""
+    goals = 6 if BUDGET == "small" else 20
+    cfg = StudyConfig(
+        policies=("pd_saturated",),
+        grid={},
+        stress_grid={},
+        combined=((("delay", 1.0), ("param_mismatch", 0.3)),),
+        goals=goals,
+    )
+    out = run_cell(cfg.cells()[1])
+    eps, m = out["episodes"], out["metrics"]
+    sagged = [e for e in eps if e["first_range_step"] == 1]
+    assert sagged and len(sagged) < len(eps)
+    for e in eps:
+        assert e["early_contact"] == (e["first_range_step"] == 1)
+        assert e["recoverable"] is not e["early_contact"]
+    assert m["early_contact_episodes"] == m["unrecoverable_episodes"] == len(sagged)
+    assert m["failure_rate_recoverable"] <= m["failure_rate"]
+
+
+def test_the_stored_study_re_renders_from_its_rows() -> None:
+    """docs/results/robustness.json through the one renderer: every table comes from the rows."""
+    import json
+
+    from studies.robustness import StudyResult, study_markdown, study_summary_markdown
+
+    path = Path(__file__).resolve().parents[2] / "docs" / "results" / "robustness.json"
+    study = StudyResult.from_dict(json.loads(path.read_text()))
+    md = study_markdown(study)
+    for pol in study.config.policies:
+        if pol.startswith("mpc"):
+            rows = [r for r in study.rows if r["policy"] == pol and r["grid"] == "default"]
+            met = f"{sum(meets_target(r) for r in rows)} / {len(rows)}"
+            assert f"| {pol} | {met} |" in md
+    assert sum(ln.startswith(("| default |", "| stress |", "| combined |")) for ln in md.splitlines()) == len(
+        study.rows
+    )
+    summary = study_summary_markdown(study)
+    assert "### Target" in summary and "### Breaking points (stress grid, success)" in summary
+    assert "## All metrics" not in summary

@@ -10,14 +10,20 @@ import pytest
 from studies.robustness import StudyConfig, run_cell
 from studies.sweep import cell_key, read_results, run_sweep
 
-CELLS = StudyConfig(policies=("pd_saturated",), grid={"delay": (1.0, 2.0), "push": (0.012,)}, goals=2).cells()
+CELLS = StudyConfig(
+    policies=("pd_saturated",),
+    grid={"delay": (1.0, 2.0), "push": (0.012,)},
+    stress_grid={},
+    combined=((("delay", 1.0), ("push", 0.012)),),
+    goals=2,
+).cells()
 
 
 def _metrics(records: list[dict]) -> list[tuple]:
     return [
         (
             r["cell"]["perturbation"],
-            r["cell"]["level"],
+            r["cell"].get("level"),
             r["result"]["metrics"]["success_rate"],
             r["result"]["metrics"]["final_error_mean"],
             r["result"]["metrics"]["limit_violation_steps"],
