@@ -2,9 +2,9 @@
 >= 5 policies x >= 6 perturbations x 3 levels x >= 20 goals, in <= 20 minutes on 2 cores).
 
 ``small``: one tiny grid (MPC and saturated PD, two perturbations at one level and the two combined,
-2 goals). ``full``: the whole default grid of :class:`studies.robustness.StudyConfig`, local processes on every core, from
-scratch. Rows: the wall time, the episodes per second, and per SCP-MPC variant the envelope and the
-combined cells meeting the target (:func:`studies.robustness.meets_target`).
+2 goals). ``full``: the whole default grid of :class:`studies.robustness.StudyConfig`, local processes
+on every core, from scratch. Rows: the wall time, the episodes per second, and per SCP-MPC variant the
+envelope and the combined cells meeting the target (:func:`studies.robustness.meets_target`).
 """
 
 from __future__ import annotations
