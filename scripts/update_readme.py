@@ -137,8 +137,8 @@ def _robustness(results_dir: Path) -> str:
     totals = {sum(c["policy"] == p for c in cells) for p in pols}
     per = ", ".join(f"{p} {n}" for p, n in sorted(met.items(), key=lambda kv: -kv[1]))
     return (
-        f"envelope cells (of {'/'.join(map(str, sorted(totals)))}) with >= 95 % success and no "
-        f"actuator-limit violation: {per}"
+        f"envelope cells (of {'/'.join(map(str, sorted(totals)))}) with >= 95 % success and zero "
+        f"violations of any kind: {per}"
     )
 
 

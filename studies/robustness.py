@@ -863,15 +863,20 @@ def _wall_span(study: StudyResult, grid: str) -> float | None:
 
 #: The grids, in report order, and what the report calls them.
 GRIDS = {"default": "default grid (the envelope)", "combined": "combined grid", "stress": "stress grid"}
-
-_LEGEND = (
-    "Brackets: episodes with a violation of any kind (a requested action beyond the actuator limit, a "
-    "joint at a stop or beyond its range, a joint rate beyond its speed limit, a command asking for one), "
-    "when nonzero. (Nu): N episodes no admissible input could have won without a violation "
-    "(`episode_bounds`: on the torque plant the goal's gravity load exceeds the XL430 stall torque; after "
-    "a push a joint had to reach its stop or could not be back at rest in time; a joint reached a stop "
-    "before the policy's first command reached the plant)."
+#: The violation kinds, as the report's prose names them.
+KINDS = (
+    "a requested action beyond the actuator limit, a joint at a stop or beyond its range, a joint rate "
+    "beyond its speed limit, or a command asking for one (|qd + u dt| > qd_max)"
 )
+LEGEND = (
+    f"Brackets: episodes with a violation of any kind ({KINDS}), when nonzero. (Nu): N episodes no "
+    "admissible input could have won without a violation (`episode_bounds`: on the torque plant the "
+    "goal's gravity load exceeds the XL430 stall torque; after a push a joint had to reach its stop or "
+    "could not be back at rest in time; a joint reached a stop before the policy's first command reached "
+    "the plant)."
+)
+#: Cells below the target that the target table names per policy (the rest are counted).
+BELOW_SHOWN = 8
 
 
 def success_text(r: Mapping[str, Any]) -> str:
@@ -885,13 +890,25 @@ def _cell_name(r: Mapping[str, Any]) -> str:
     return r["perturbation"] if r["level"] is None else f"{r['perturbation']} {r['level']:g}"
 
 
-def _grid_rows(study: StudyResult, grid: str) -> list[dict[str, Any]]:
-    """``grid``'s rows in report order: nominal first, then by perturbation (first seen) and level."""
-    rows = [r for r in study.rows if _in(r, grid)]
+def _violations(r: Mapping[str, Any]) -> str:
+    kinds = ("limit", "range", "speed", "speed_demand")
+    return " / ".join(str(r.get(f"{k}_violation_episodes", "–")) for k in kinds)
+
+
+def _unwinnable(r: Mapping[str, Any]) -> str | None:
+    """``N (why...); success on the rest S``, or None when no episode was unwinnable."""
+    if not r.get("unrecoverable_episodes"):
+        return None
+    why = ", ".join(f"{r[k]} {text}" for k, (_, text) in UNWINNABLE_REASONS.items() if r.get(k))
+    return f"{r['unrecoverable_episodes']} ({why}); success on the rest {r['success_rate_recoverable']:.0%}"
+
+
+def _grid_rows(study: StudyResult, grid: str, policy: str | None = None) -> list[dict[str, Any]]:
+    """``grid``'s rows (of ``policy``) in report order: nominal, then by perturbation and level."""
+    rows = [r for r in study.rows if _in(r, grid) and policy in (None, r["policy"])]
     first = {n: i for i, n in enumerate(dict.fromkeys(r["perturbation"] for r in rows))}
     return sorted(
-        rows,
-        key=lambda r: (r["perturbation"] != "nominal", first[r["perturbation"]], r["level"] or 0.0),
+        rows, key=lambda r: (r["perturbation"] != "nominal", first[r["perturbation"]], r["level"] or 0)
     )
 
 
@@ -899,13 +916,12 @@ def _mpc_policies(study: StudyResult, grid: str | None = "default") -> list[str]
     return [p for p in _policies_of(study, grid) if p.startswith("mpc")]
 
 
-def _policy_table(
-    rows: Sequence[Mapping[str, Any]], index: Sequence[Column], pols: Sequence[str]
-) -> list[str]:
-    """Cells as rows, policies as columns, each entry :func:`success_text`."""
-    keys = [str(c[1]) for c in index]
-    wide, _ = pivot(rows, keys, "policy", success_text)
-    return markdown_table(wide, [*index, *((p, p) for p in pols)])
+def _by_policy(rows: Sequence[Mapping[str, Any]], index: Sequence[Column]) -> list[str]:
+    """Cells as rows, one column per policy holding :func:`success_text` (no rows: no table)."""
+    if not rows:
+        return []
+    wide, pols = pivot(rows, [str(c[1]) for c in index], "policy", success_text)
+    return markdown_table(wide, [*index, *((str(p), str(p)) for p in pols)])
 
 
 def perturbation_rows(study: StudyResult) -> list[dict[str, Any]]:
@@ -913,25 +929,19 @@ def perturbation_rows(study: StudyResult) -> list[dict[str, Any]]:
     from reachboom_gym.perturbations import PERTURBATIONS
 
     names = dict.fromkeys(_perturbations_of(study) + _perturbations_of(study, "stress"))
-    for r in study.rows:
-        names.update(dict.fromkeys(n for n, _ in r.get("perturbations", ())))
+    names.update(dict.fromkeys(n for r in study.rows for n, _ in r.get("perturbations", ())))
     return [
-        {"name": f"`{n}`", "what": PERTURBATIONS[n].summary, "level means": PERTURBATIONS[n].level_meaning}
+        {"name": f"`{n}`", "what": PERTURBATIONS[n].summary, "means": PERTURBATIONS[n].level_meaning}
         for n in names
         if n in PERTURBATIONS
     ]
-
-
-#: Cells below the target that the target table names per policy (the rest are counted).
-BELOW_SHOWN = 8
 
 
 def target_rows(study: StudyResult) -> list[dict[str, Any]]:
     """Per SCP-MPC variant: envelope and combined cells meeting the target, and the cells below it."""
     out = []
     for pol in _mpc_policies(study, None):
-        env = [r for r in _grid_rows(study, "default") if r["policy"] == pol]
-        comb = [r for r in _grid_rows(study, "combined") if r["policy"] == pol]
+        env, comb = _grid_rows(study, "default", pol), _grid_rows(study, "combined", pol)
         below = [
             f"{_cell_name(r)} ({r['success_rate']:.0%}, {round(r['failure_rate'] * r['episodes'])} viol.)"
             for r in env + comb
@@ -954,14 +964,14 @@ def safety_rows(study: StudyResult) -> list[dict[str, Any]]:
     """Per SCP-MPC variant over the envelope: clean cells, failure rates, peak speed ratio, time to goal."""
     out = []
     for pol in _mpc_policies(study):
-        rows = [r for r in _grid_rows(study, "default") if r["policy"] == pol]
+        rows = _grid_rows(study, "default", pol)
         worst = max(rows, key=lambda r: r["failure_rate"])
         ttg = [r["time_to_goal_mean"] for r in rows if np.isfinite(r["time_to_goal_mean"])]
         out.append(
             {
                 "policy": pol,
                 "clean": f"{sum(r['failure_rate'] == 0.0 for r in rows)} / {len(rows)}",
-                "mean_failure_rate": float(np.mean([r["failure_rate"] for r in rows])),
+                "failure_rate": float(np.mean([r["failure_rate"] for r in rows])),
                 "worst": f"{_cell_name(worst)} ({worst['failure_rate']:.0%})",
                 "peak_speed_ratio": float(np.median([r.get("peak_speed_ratio", math.nan) for r in rows])),
                 "time_to_goal": float(np.mean(ttg)) if ttg else None,
@@ -970,54 +980,17 @@ def safety_rows(study: StudyResult) -> list[dict[str, Any]]:
     return out
 
 
-def _violation_counts(r: Mapping[str, Any]) -> str:
-    keys = ("limit_violation_episodes", "range_violation_episodes", "speed_violation_episodes")
-    return " / ".join(str(r.get(k, "–")) for k in (*keys, "speed_demand_violation_episodes"))
-
-
-def _unwinnable(r: Mapping[str, Any]) -> str | None:
-    """``N (why...); success on the rest S``, or None when no episode was unwinnable."""
-    if not r.get("unrecoverable_episodes"):
-        return None
-    why = [f"{r[k]} {text}" for k, (_, text) in UNWINNABLE_REASONS.items() if r.get(k)]
-    rest = r["success_rate_recoverable"]
-    return f"{r['unrecoverable_episodes']} ({', '.join(why)}); success on the rest {rest:.0%}"
-
-
-def _breakdowns(study: StudyResult, grid: str) -> list[str]:
-    pols = _mpc_policies(study, grid)
-    broken = [r for p in pols for r in study.breakdowns(p, grid)]
-    clean = [f"`{p}`" for p in pols if not study.breakdowns(p, grid)]
-    lines = [f"Every cell meets it for {', '.join(clean)}.", ""] if clean else []
-    if not broken:
-        return lines
-    columns: list[Column] = [
-        ("policy", "policy"),
-        ("cell", _cell_name),
-        ("success", "success_rate", ".0%"),
-        ("violation episodes: actuator / range / speed / speed demand", _violation_counts),
-        ("final err mean (m)", "final_error_mean", ".3f"),
-        ("CVaR final err (m)", "cvar_final_error", ".3f"),
-        ("unwinnable", _unwinnable),
-    ]
-    return lines + markdown_table(broken, columns)
-
-
-def _stress_rows(study: StudyResult) -> list[dict[str, Any]]:
+def stress_rows(study: StudyResult) -> list[dict[str, Any]]:
     """The stress grid's rows, each perturbation's last envelope level first (marked *envelope*)."""
     pols = set(_policies_of(study, "stress"))
     out: list[dict[str, Any]] = []
     for name in _perturbations_of(study, "stress"):
-        env_levels = _levels_of(study, name, "default")
-        if env_levels:
-            out += [
-                {**r, "level_text": f"{r['level']:g} *envelope*"}
-                for r in study.rows
-                if _in(r, "default")
-                and r["perturbation"] == name
-                and r["level"] == env_levels[-1]
-                and r["policy"] in pols
-            ]
+        last = _levels_of(study, name, "default")[-1:]
+        out += [
+            {**r, "level_text": f"{r['level']:g} *envelope*"}
+            for r in _grid_rows(study, "default")
+            if r["perturbation"] == name and r["level"] in last and r["policy"] in pols
+        ]
         out += [
             {**r, "level_text": f"{r['level']:g}"}
             for r in _grid_rows(study, "stress")
@@ -1026,129 +999,117 @@ def _stress_rows(study: StudyResult) -> list[dict[str, Any]]:
     return out
 
 
-def _section(title: str, prose: Sequence[str], table: Sequence[str]) -> list[str]:
-    return ["", title, "", *prose, *([""] if prose else []), *table]
+_SINGLE: list[Column] = [("perturbation", "perturbation"), ("level", "level", "g")]
+TARGET_COLUMNS: list[Column] = [
+    ("policy", "policy"),
+    ("envelope cells meeting it", "envelope"),
+    ("... on the winnable episodes", "winnable"),
+    ("combined cells meeting it", "combined"),
+    ("cells below (success, episodes with a violation)", "below"),
+]
+SAFETY_COLUMNS: list[Column] = [
+    ("policy", "policy"),
+    ("cells with failure rate 0", "clean"),
+    ("mean failure rate", "failure_rate", ".0%"),
+    ("worst cell (failure rate)", "worst"),
+    ("peak speed ratio, median over cells", "peak_speed_ratio", ".3f"),
+    ("mean time to goal (s)", "time_to_goal", ".1f"),
+]
+BREAKDOWN_COLUMNS: list[Column] = [
+    ("policy", "policy"),
+    ("cell", _cell_name),
+    ("success", "success_rate", ".0%"),
+    ("violation episodes: actuator / range / speed / speed demand", _violations),
+    ("final err mean (m)", "final_error_mean", ".3f"),
+    ("CVaR final err (m)", "cvar_final_error", ".3f"),
+    ("unwinnable", _unwinnable),
+]
+ALL_COLUMNS: list[Column] = [
+    ("grid", "grid"),
+    *_SINGLE,
+    ("policy", "policy"),
+    ("success", "success_rate", ".0%"),
+    ("failure rate", "failure_rate", ".0%"),
+    ("limit / range / speed / demand episodes", _violations),
+    ("peak speed ratio", "peak_speed_ratio", ".3f"),
+    ("violation steps", lambda r: r.get("true_violation_steps", r["constraint_violation_steps"])),
+    ("unwinnable", "unrecoverable_episodes"),
+    ("final err mean (m)", "final_error_mean", ".4f"),
+    ("CVaR final err (m)", "cvar_final_error", ".4f"),
+    ("time to goal (s)", "time_to_goal_mean", ".1f"),
+    ("compute median (ms)", "compute_ms_median", ".2f"),
+]
 
 
-_SINGLE = (("perturbation", "perturbation"), ("level", "level", "g"))
-_STRESS = (("perturbation", "perturbation"), ("level", "level_text"))
-_COMBINED = (("combination", "perturbation"),)
+def _section(title: str, prose: str, table: Sequence[str]) -> list[str]:
+    return ["", title, "", *([prose, ""] if prose else []), *table] if table else []
 
 
-def _tables(study: StudyResult) -> dict[str, list[str]]:
-    """The report's tables (markdown lines) by name, each from the study's rows."""
-    t: dict[str, list[str]] = {}
-    pols = _policies_of(study)
-    t["success"] = _section(
-        "## Success rate over the envelope (the default grid)",
-        [_LEGEND],
-        _policy_table(_grid_rows(study, "default"), _SINGLE, pols),
-    )
-    comb = _grid_rows(study, "combined")
-    if comb:
-        t["combined"] = _section(
+def _breakdowns(study: StudyResult, grid: str) -> list[str]:
+    """Where the SCP-MPC variants miss the target on ``grid`` (a table), and which never do."""
+    pols = _mpc_policies(study, grid)
+    broken = [r for p in pols for r in study.breakdowns(p, grid)]
+    clean = ", ".join(f"`{p}`" for p in pols if not study.breakdowns(p, grid))
+    title = f"### Where the SCP-MPC variants miss the target on the {GRIDS[grid]}"
+    return _section(title, f"Every cell meets it for {clean}." if clean else "", ["|"] if pols else [])[
+        :-1
+    ] + (markdown_table(broken, BREAKDOWN_COLUMNS) if broken else [])
+
+
+def _tables(study: StudyResult, summary: bool = False) -> list[str]:
+    """The report's tables with their headings, each rendered from the study's rows (``summary``: the
+    compact set, headings one level down)."""
+    stress = stress_rows(study)
+    lines = [
+        *_section(
+            "## Success rate over the envelope (the default grid)",
+            LEGEND,
+            _by_policy(_grid_rows(study, "default"), _SINGLE),
+        ),
+        *_section(
             "## Combined perturbations (envelope levels at once)",
-            [
-                "Each cell stacks the perturbations in their physical order (plant, motor, friction, push, "
-                "boom, bus; then the sensors), whatever the order listed. " + _LEGEND
-            ],
-            _policy_table(comb, _COMBINED, _policies_of(study, "combined")),
-        )
-    t["target"] = _section(
-        "## Target: SCP-MPC >= 95 % success and zero violations of any kind, in every cell",
-        [
+            "Each cell stacks its perturbations in their physical order (plant, motor, friction, push, boom, "
+            "bus, then the sensors), whatever the order listed. " + LEGEND,
+            _by_policy(_grid_rows(study, "combined"), [("combination", "perturbation")]),
+        ),
+        *_section(
+            "## Target: SCP-MPC >= 95 % success and zero violations of any kind, in every cell",
             "Envelope cells (nominal included) and combined cells meeting it, counting every episode, and "
-            "counting only the episodes some admissible input could have won without a violation; the cells "
-            "below it (success, episodes with a violation):"
-        ],
-        markdown_table(
-            target_rows(study),
-            [
-                ("policy", "policy"),
-                ("envelope cells meeting it", "envelope"),
-                ("... on the winnable episodes", "winnable"),
-                ("combined cells meeting it", "combined"),
-                ("cells below", "below"),
-            ],
+            "counting only the episodes some admissible input could have won without a violation:",
+            markdown_table(target_rows(study), TARGET_COLUMNS),
         ),
-    )
-    t["safety"] = _section(
-        "### Violations over the envelope",
-        [
-            "Failure rate = share of episodes with any violation (a requested action beyond the actuator "
-            "limit, a joint at a stop or beyond its range, a joint rate beyond its speed limit, a command "
-            "asking for one), judged on the true state:"
-        ],
-        markdown_table(
-            safety_rows(study),
-            [
-                ("policy", "policy"),
-                ("cells with failure rate 0", "clean"),
-                ("mean failure rate", "mean_failure_rate", ".0%"),
-                ("worst cell (failure rate)", "worst"),
-                ("peak speed ratio, median over cells", "peak_speed_ratio", ".3f"),
-                ("mean time to goal (s)", "time_to_goal", ".1f"),
-            ],
+        *_section(
+            "### Violations over the envelope",
+            f"Failure rate = share of episodes with any violation ({KINDS}), judged on the true state:",
+            markdown_table(safety_rows(study), SAFETY_COLUMNS),
         ),
-    )
-    stress = _stress_rows(study)
-    if stress:
-        t["stress"] = _section(
-            "## Breaking points: the stress grid beyond the envelope",
-            [
-                "Run for the SCP-MPC variants; the envelope's last level is repeated for reference (marked "
-                "*envelope*). " + _LEGEND
-            ],
-            _policy_table(stress, _STRESS, _policies_of(study, "stress")),
-        )
-    return t
-
-
-def _all_metrics(study: StudyResult) -> list[str]:
-    rows = [r for g in GRIDS for r in _grid_rows(study, g)]
-    columns: list[Column] = [
-        ("grid", "grid"),
-        ("perturbation", "perturbation"),
-        ("level", "level", "g"),
-        ("policy", "policy"),
-        ("success", "success_rate", ".0%"),
-        ("failure rate", "failure_rate", ".0%"),
-        ("limit / range / speed / demand episodes", _violation_counts),
-        ("peak speed ratio", "peak_speed_ratio", ".3f"),
-        ("violation steps", lambda r: r.get("true_violation_steps", r["constraint_violation_steps"])),
-        ("unwinnable", "unrecoverable_episodes"),
-        ("final err mean (m)", "final_error_mean", ".4f"),
-        ("CVaR final err (m)", "cvar_final_error", ".4f"),
-        ("time to goal (s)", "time_to_goal_mean", ".1f"),
-        ("compute median (ms)", "compute_ms_median", ".2f"),
     ]
-    prose = [
-        "Episodes by violation kind: *limit* = requested beyond the actuator limit, *range* = a joint at a",
-        "hard stop or beyond its range (on the ideal plant the episode ends there), *speed* = a joint rate",
-        "beyond its limit (peak ratio max |qd| / qd_max over the cell), *demand* = a command asking for",
-        "|qd + u dt| > qd_max. All judged on the plant's true state (the harness's constraint-violation",
-        "counts in the JSON use the observations, which sensor perturbations change). *unwinnable*:",
-        "episodes no admissible input could have won without a violation (see the success table).",
-    ]
-    return _section("## All metrics", prose, markdown_table(rows, columns))
+    if not summary:
+        lines += [ln for g in ("default", "combined") for ln in _breakdowns(study, g)]
+    if summary:
+        title, prose = "## Breaking points (stress grid, success)", ""
+    else:
+        title = "## Breaking points: the stress grid beyond the envelope"
+        prose = "Run for the SCP-MPC variants; the envelope's last level is repeated for reference (marked "
+        prose += "*envelope*). " + LEGEND
+    index: list[Column] = [("perturbation", "perturbation"), ("level", "level_text")]
+    lines += _section(title, prose, _by_policy(stress, index))
+    return [ln.replace("## ", "### ", 1) if summary and ln.startswith("## ") else ln for ln in lines]
 
 
 def _header(study: StudyResult, wall_time_s: float | None) -> list[str]:
     cfg = study.config
-    last = cfg.goal_seed + cfg.goals - 1
     worst = max(1, math.ceil(cfg.cvar_alpha * cfg.goals))
     lines = [
         "# Robustness study",
         "",
-        "Generated by `scripts/robustness.py` (library: `studies.robustness`). Every cell runs one policy",
-        f"on {cfg.goals} seeded goals (reset seeds {cfg.goal_seed}..{last}) of `{cfg.env_id}` with",
-        f"`{dict(cfg.env_kwargs)}`, perturbation seed {cfg.perturbation_seed}; level 0 is the nominal plant.",
-        "Success and time to goal are judged by the env, violations on the plant's *true* state. The",
-        "failure rate is the safety-gym style cost rate: episodes with any violation (a requested action",
-        "beyond the actuator limit, a joint at a stop or beyond its range, a joint rate beyond its speed",
-        "limit, or a command asking for one: |qd + u dt| > qd_max).",
-        f"CVaR{cfg.cvar_alpha:.0%} final error = mean final end-effector error of the worst {worst} "
-        "episodes.",
+        "Generated by `scripts/robustness.py` (library: `studies.robustness`). Every cell runs one policy "
+        f"on {cfg.goals} seeded goals (reset seeds {cfg.goal_seed}..{cfg.goal_seed + cfg.goals - 1}) of "
+        f"`{cfg.env_id}` with `{dict(cfg.env_kwargs)}`, perturbation seed {cfg.perturbation_seed}; level 0 "
+        "is the nominal plant. Success and time to goal are judged by the env, violations on the plant's "
+        "*true* state. The failure rate is the safety-gym style cost rate: episodes with any violation "
+        f"({KINDS}). CVaR{cfg.cvar_alpha:.0%} final error = mean final end-effector error of the worst "
+        f"{worst} episodes.",
         "",
     ]
     if wall_time_s is not None and study.computed == 0:
@@ -1163,20 +1124,14 @@ def _header(study: StudyResult, wall_time_s: float | None) -> list[str]:
             "",
         ]
     for grid, what in GRIDS.items():
-        span = _wall_span(study, grid)
-        n = sum(1 for r in study.rows if _in(r, grid))
+        span, n = _wall_span(study, grid), sum(1 for r in study.rows if _in(r, grid))
         if span is not None and n:
             lines += [f"The {what}: {n} cells, first start to last finish {span:.0f} s of wall time.", ""]
     notes = [p for p in _mpc_policies(study, None) if p in MPC_NOTES]
     if notes:
         lines += ["## The SCP-MPC variants", "", *(f"- `{p}`: {MPC_NOTES[p]}." for p in notes), ""]
-    return (
-        lines
-        + ["## Perturbations", ""]
-        + markdown_table(
-            perturbation_rows(study), [("name", "name"), ("what", "what"), ("level means", "level means")]
-        )
-    )
+    columns: list[Column] = [("name", "name"), ("what", "what"), ("level means", "means")]
+    return [*lines, "## Perturbations", "", *markdown_table(perturbation_rows(study), columns)]
 
 
 def _figure_lines(figures: Sequence[Path], rel_to: Path | None) -> list[str]:
@@ -1194,29 +1149,18 @@ def study_summary_markdown(
     Headings are one level down (``###``), figure links relative to ``rel_to``.
     """
     cfg = study.config
+    link = f"; the full report with every metric: [{full_report}]({full_report})." if full_report else "."
     lines = [
-        f"{cfg.goals} seeded goals per cell on `{cfg.env_id}` `{dict(cfg.env_kwargs)}`; "
-        f"{len(study.rows)} cells. Generated by `scripts/robustness.py`"
-        + (f"; the full report with every metric: [{full_report}]({full_report})." if full_report else "."),
+        f"{cfg.goals} seeded goals per cell on `{cfg.env_id}` `{dict(cfg.env_kwargs)}`; {len(study.rows)} "
+        f"cells. Generated by `scripts/robustness.py`{link}"
     ]
     for grid, what in GRIDS.items():
-        span = _wall_span(study, grid)
-        n = sum(1 for r in study.rows if _in(r, grid))
+        span, n = _wall_span(study, grid), sum(1 for r in study.rows if _in(r, grid))
         if span is not None and n:
             lines.append(f"The {what}: {n} cells in {span:.0f} s of wall time on {os.cpu_count()} cores.")
-    tables = _tables(study)
-    stress = tables.get("stress", [])
-    stress = (
-        stress[:1] + ["", "## Breaking points (stress grid, success)"] + stress[2:3] + stress[5:]
-        if stress
-        else []
-    )
-    body = [ln for k in ("success", "combined", "target", "safety") for ln in tables.get(k, [])] + stress
-    lines += [ln.replace("## ", "### ", 1) if ln.startswith("## ") else ln for ln in body]
+    lines += _tables(study, summary=True)
     keep = [f for f in figures if Path(f).stem in ("robustness_success", "robustness_breaking_points")]
-    if keep:
-        lines += ["", *_figure_lines(keep, rel_to)]
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + (["", *_figure_lines(keep, rel_to)] if keep else [])) + "\n"
 
 
 def study_markdown(
@@ -1226,28 +1170,23 @@ def study_markdown(
     wall_time_s: float | None = None,
 ) -> str:
     """The markdown report: setup, the perturbations, the success tables, the target, the breakdowns,
-    the breaking points, the figures and every metric."""
+    the breaking points and where each envelope ends, the figures and every metric."""
     from reachboom_gym.perturbations import PERTURBATIONS
 
-    tables = _tables(study)
-    lines = _header(study, wall_time_s)
-    lines += tables["success"] + tables.get("combined", []) + tables["target"] + tables["safety"]
-    for grid in ("default", "combined"):
-        if _mpc_policies(study, grid):
-            where = "the envelope" if grid == "default" else "the combined grid"
-            lines += _section(
-                f"### Where the SCP-MPC variants miss the target in {where}", [], _breakdowns(study, grid)
-            )
-    if "stress" in tables:
-        notes = [
-            f"- `{n}`: {PERTURBATIONS[n].envelope_note}."
-            for n in _perturbations_of(study, "stress")
-            if n in PERTURBATIONS and PERTURBATIONS[n].envelope_note
-        ]
-        lines += tables["stress"] + ["", "Where each envelope ends, and why:", "", *notes]
-        lines += _section(
-            "### Where the SCP-MPC variants break on the stress grid", [], _breakdowns(study, "stress")
-        )
+    lines = _header(study, wall_time_s) + _tables(study)
+    notes = [f"- `{n}`: {PERTURBATIONS[n].envelope_note}." for n in _perturbations_of(study, "stress")]
+    if notes:
+        lines += ["", "Where each envelope ends, and why:", "", *notes, *_breakdowns(study, "stress")]
     if figures:
         lines += ["", "## Figures", "", *_figure_lines(figures, rel_to)]
-    return "\n".join(lines + _all_metrics(study)) + "\n"
+    rows = [r for g in GRIDS for r in _grid_rows(study, g)]
+    prose = (
+        "Episodes by violation kind: *limit* = requested beyond the actuator limit, *range* = a joint at a "
+        "hard stop or beyond its range (on the ideal plant the episode ends there), *speed* = a joint rate "
+        "beyond its limit (peak ratio max |qd| / qd_max over the cell), *demand* = a command asking for "
+        "|qd + u dt| > qd_max. All judged on the plant's true state (the harness's constraint-violation "
+        "counts in the JSON use the observations, which sensor perturbations change). *unwinnable*: "
+        "episodes no admissible input could have won without a violation (see the success table)."
+    )
+    lines += _section("## All metrics", prose, markdown_table(rows, ALL_COLUMNS))
+    return "\n".join(lines) + "\n"

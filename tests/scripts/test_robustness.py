@@ -25,6 +25,7 @@ def test_script_smoke(tmp_path: Path, capsys) -> None:  # type: ignore[no-untype
             "delay,hysteresis",
             "--levels",
             "1",
+            "--no-combined",
             "--goals",
             "2",
             "--workers",
@@ -79,6 +80,7 @@ def test_interrupted_runs_resume_without_redoing_cells(tmp_path: Path) -> None:
         "push,deploy_rate,hysteresis,quantization,hysteresis_encoder,friction,plant_model,param_mismatch",
         "--levels",
         "0.5",
+        "--no-combined",
         "--goals",
         "6",
         "--cells",
@@ -109,7 +111,15 @@ def test_interrupted_runs_resume_without_redoing_cells(tmp_path: Path) -> None:
 
 
 def test_script_runs_the_stress_grid_for_the_mpc_policies(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
-    argv = ["--policies", "mpc_robust,pd_saturated", "--perturbations", "push", "--goals", "1"]
+    argv = [
+        "--policies",
+        "mpc_robust,pd_saturated",
+        "--perturbations",
+        "push",
+        "--no-combined",
+        "--goals",
+        "1",
+    ]
     argv += [
         "--workers",
         "1",
@@ -132,3 +142,38 @@ def test_script_runs_the_stress_grid_for_the_mpc_policies(tmp_path: Path, capsys
     assert "### Target: SCP-MPC" in summary and "| mpc_robust |" in summary and "robustness.md" in summary
     assert script.main(argv + ["--no-stress", "--cells", str(tmp_path / "other.jsonl")]) == 0
     assert "8 cells" in capsys.readouterr().out
+
+
+def test_combined_cells_from_the_command_line(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    argv = ["--policies", "pd_saturated", "--perturbations", "none", "--goals", "2", "--workers", "1"]
+    argv += ["--perturb", "sensor_noise=0.003,delay=1", "--perturb", "friction=0.25,push=0.012"]
+    argv += ["--out-dir", str(tmp_path), "--fig-dir", str(tmp_path / "fig"), "--no-progress"]
+    assert script.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "3 cells" in out and "delay=1,sensor_noise=0.003" in out and "friction=0.25,push=0.012" in out
+    data = json.loads((tmp_path / "robustness.json").read_text())
+    assert [c["grid"] for c in data["cells"]] == ["default", "combined", "combined"]
+    assert data["config"]["combined"] == [
+        [["sensor_noise", 0.003], ["delay", 1.0]],
+        [["friction", 0.25], ["push", 0.012]],
+    ]
+    md = (tmp_path / "robustness.md").read_text()
+    assert "## Combined perturbations" in md and "| friction=0.25,push=0.012 |" in md
+
+
+def test_a_bad_combination_is_one_error_line() -> None:
+    for spec, needle in (
+        ("delay=1,wind=2", "unknown perturbation 'wind'"),
+        ("delay2", "name=level"),
+        ("hysteresis=1,hysteresis_encoder=1", "'boom' stage"),
+    ):
+        res = subprocess.run(
+            [sys.executable, str(ROOT / "scripts" / "robustness.py"), "--perturb", spec, "--goals", "1"],
+            cwd=ROOT,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert res.returncode == 2 and res.stderr.strip().count("\n") == 0, res.stderr
+        assert res.stderr.startswith("robustness.py: error:") and needle in res.stderr
