@@ -18,12 +18,12 @@ out what the offline planner's single shooting adds: per-iterate feedback rollou
 (seeds 0-4 per gravity preset, docs/scp_design.md): without them 20/20 episodes at the goal within every
 limit, warm step median 7-8 ms; with them (``feedback_rollout=True``) 19/20 and 19-36 ms: they stay out.
 
-Offset-free option (``disturbance_gain`` > 0): a constant input disturbance w (joint friction, a model
-error) makes a plain MPC stop short of the goal. The policy estimates w from the velocity innovation:
-with B_v the velocity rows of the discrete input matrix at the applied input, the measured next velocity
-minus the predicted one is B_v (w - w_hat), so w_hat <- w_hat + gain * B_v^-1 (v_measured - v_predicted),
-bounded by the actuator limits, and it applies u_plan - w_hat (clipped). It is integral action on the
-velocity error; it amplifies velocity noise by about gain / dt, which the robustness study measures.
+Safe by default (``from_env``, preset ``safe``): the planner's joint-speed limits (``params.qd_max``),
+joint ranges and actuator limits are QP constraints for every dynamics model; for ``accel`` the speed
+at the next stage is q̇ + u dt, so the applied input never asks a joint for more than its speed limit.
+``preset="paper"`` plans the paper's problem (no speed limits). A measured state beyond a joint stop
+(a noisy reading: the joint cannot be there) is projected into the range first, a velocity into the
+stop dropped (``info["projected"]``).
 
 If a subproblem fails (infeasible or a solver error), the policy falls back: first to the shifted
 previous plan (while it has inputs left), then to braking, u = -K_b qd (accel) or G(q) - K_b qd scaled
@@ -41,7 +41,7 @@ import numpy as np
 from policies.base import BasePolicy, FloatArray, env_config
 from policies.scp import ScpConfig, SCPPlanner, ScpResult
 from reachboom_gym.config import split_observation
-from reachboom_gym.model import discrete_step, gravity_torque, linearize, mass_diagonal
+from reachboom_gym.model import gravity_torque, mass_diagonal
 from reachboom_gym.model.dynamics import TORQUE_MODELS
 
 #: Default MPC horizon in seconds (the paper's 10 s planning window).
@@ -62,6 +62,9 @@ TORQUE_RTI_WEIGHT = 1e3
 #: consistent (:meth:`MPCPolicy.cold_plan`): 1e3 from the guess, then the continuation 10 -> 1e3 -> 1e4.
 #: The L1 penalty is exact only above the dynamics' multipliers (at 10 the plan can teleport the boom).
 TORQUE_COLD_WEIGHTS: tuple[float, ...] = (1e3, 10.0, 1e3, 1e4)
+#: Plan statuses the MPC applies: settled (at the goal or short of it: a receding plan moves towards a
+#: goal beyond its horizon) or one unfinished iteration (RTI).
+USABLE: tuple[str, ...] = ("converged", "goal_not_reached", "max_iterations")
 #: Relative back-off of the joint-speed limits in the torque-model MPC's planner: the coarser RK4 model
 #: lets the 12-substep plant overshoot a planned limit speed by up to 8e-4 relative.
 TORQUE_MPC_SPEED_MARGIN = 0.01
@@ -77,8 +80,6 @@ class _Memory:
     radius: float | None = None
     arrival: int | None = None
     info: dict[str, Any] = field(default_factory=dict)
-    w_hat: FloatArray = field(default_factory=lambda: np.zeros(3))
-    v_pred: FloatArray | None = None
 
 
 class MPCPolicy(BasePolicy):
@@ -103,8 +104,6 @@ class MPCPolicy(BasePolicy):
         cold_weights: virtual-control penalties of a cold plan, tried in order (see
             :meth:`cold_plan`); None: the planner's own weight only (accel) or
             :data:`TORQUE_COLD_WEIGHTS` (torque models).
-        disturbance_gain: gain in [0, 1] of the offset-free input-disturbance estimate (0: off; see the
-            module docstring).
     """
 
     def __init__(
@@ -115,13 +114,9 @@ class MPCPolicy(BasePolicy):
         brake_gain: float = 1.0,
         arrival: str | None = None,
         min_arrival_steps: int = 1,
-        disturbance_gain: float = 0.0,
         cold_weights: tuple[float, ...] | None = None,
     ) -> None:
         super().__init__(planner.config.u_max, clip=True)
-        if not (np.isfinite(disturbance_gain) and 0.0 <= disturbance_gain <= 1.0):
-            raise ValueError(f"disturbance_gain must be in [0, 1], got {disturbance_gain!r}")
-        self.disturbance_gain = float(disturbance_gain)
         if int(iterations_per_step) != iterations_per_step or iterations_per_step < 1:
             raise ValueError(f"iterations_per_step must be an integer >= 1, got {iterations_per_step!r}")
         if cold_iterations is not None and (int(cold_iterations) != cold_iterations or cold_iterations < 1):
@@ -161,9 +156,9 @@ class MPCPolicy(BasePolicy):
         brake_gain: float = 1.0,
         arrival: str | None = None,
         min_arrival_steps: int = 1,
-        disturbance_gain: float = 0.0,
         cold_weights: tuple[float, ...] | None = None,
         speed_margin: float | None = None,
+        preset: str = "safe",
         **overrides: Any,
     ) -> MPCPolicy:
         """MPC with a planner from the env's config; horizon N = round(horizon_s / dt) unless ``N`` given.
@@ -172,11 +167,13 @@ class MPCPolicy(BasePolicy):
             env: a ReachBoom env (reads ``env.unwrapped.config`` only).
             horizon_s: horizon in seconds (default the paper's 10 s).
             iterations_per_step, cold_iterations, brake_gain, arrival, min_arrival_steps,
-                disturbance_gain, cold_weights: as in the constructor.
+                cold_weights: as in the constructor.
             speed_margin: relative back-off of the planner's joint-speed limits, in [0, 1) (it plans to
-                (1 - speed_margin) qd_max; they bind only with ``speed_limits``, on by default for torque
-                models); None: :data:`TORQUE_MPC_SPEED_MARGIN` for torque models, 0 for ``accel``.
-                Ignored when ``params`` is given.
+                (1 - speed_margin) qd_max; they bind with ``speed_limits``, on unless ``preset="paper"``);
+                None: :data:`TORQUE_MPC_SPEED_MARGIN` for torque models, 0 for ``accel``. Ignored when
+                ``params`` is given.
+            preset: the planner's settings preset (``safe`` or ``paper``, see
+                :data:`policies.scp.config.PRESETS`).
             **overrides: :class:`ScpConfig` fields.
         """
         cfg = env_config(env)
@@ -196,11 +193,9 @@ class MPCPolicy(BasePolicy):
         if speed_margin > 0.0:
             qd_max = (1.0 - speed_margin) * np.asarray(cfg.params.qd_max)
             overrides.setdefault("params", cfg.params.replace(qd_max=tuple(qd_max)))
-        planner = SCPPlanner(ScpConfig.from_env_config(cfg, **overrides))
-        return cls(
-            planner, iterations_per_step, cold_iterations, brake_gain, arrival, min_arrival_steps,
-            disturbance_gain, cold_weights,
-        )  # fmt: skip
+        planner = SCPPlanner(ScpConfig.from_env_config(cfg, preset, **overrides))
+        return cls(planner, iterations_per_step, cold_iterations, brake_gain, arrival, min_arrival_steps,
+                   cold_weights)  # fmt: skip
 
     @property
     def infos(self) -> dict[int, dict[str, Any]]:
@@ -221,9 +216,7 @@ class MPCPolicy(BasePolicy):
         mem = self._mem.get(index)
         cold = mem is None or not np.array_equal(mem.goal, x_goal)
         n = self.planner.config.N
-        w_hat = np.zeros(3) if mem is None or cold else mem.w_hat
-        if self.disturbance_gain > 0.0 and mem is not None and not cold and mem.v_pred is not None:
-            w_hat = self._update_disturbance(x, mem, w_hat)
+        x, projected = self._project(np.asarray(x, dtype=float))
         if cold:
             arrival = n if self.arrival == "fixed" else None
             res = self.cold_plan(x, x_goal, arrival)
@@ -251,8 +244,9 @@ class MPCPolicy(BasePolicy):
             "fallback": None,
             "arrival_step": arrival,
             "message": res.message,
+            "projected": projected,
         }
-        if res.status in ("converged", "max_iterations"):
+        if res.status in USABLE:
             steps = 0 if mem is None or cold else mem.steps + 1
             mem = _Memory(x_goal.copy(), res.states, res.inputs, 0, steps, res.next_trust_radius, arrival)
             u = res.inputs[0]
@@ -268,8 +262,6 @@ class MPCPolicy(BasePolicy):
             u = self._brake(x)
             info["fallback"] = "brake"
             mem = None
-        if self.disturbance_gain > 0.0:
-            u, info = self._compensate(x, np.asarray(u, dtype=float), w_hat, mem, info)
         if mem is not None:
             mem.info = info
             self._mem[index] = mem
@@ -278,10 +270,23 @@ class MPCPolicy(BasePolicy):
         self.last_info = info
         return np.asarray(u, dtype=float)
 
+    def _project(self, x: FloatArray) -> tuple[FloatArray, bool]:
+        """x (6,) with q clamped into the joint range and a velocity into a stop dropped; True if moved."""
+        p = self.planner.config.params
+        lo, hi = np.asarray(p.q_min), np.asarray(p.q_max)
+        q, qd = x[:3], x[3:]
+        if np.all((q > lo) & (q < hi)):
+            return x, False
+        qc = np.clip(q, lo, hi)
+        into = ((qc <= lo) & (qd < 0)) | ((qc >= hi) & (qd > 0))
+        out = np.concatenate((qc, np.where(into, 0.0, qd)))
+        return out, bool(np.any(out != x))
+
     def _consistent(self, res: ScpResult) -> bool:
-        """A usable cold plan: finished or out of iterations, with (near) zero virtual control."""
+        """A usable cold plan: settled (at the goal or not) or out of iterations, with (near) zero virtual
+        control and finite states."""
         c = self.planner.config
-        if res.status not in ("converged", "max_iterations"):
+        if res.status not in USABLE or not np.all(np.isfinite(res.states)):
             return False
         return not c.virtual_control or res.virtual_control_norm <= c.virtual_control_tol * c.N
 
@@ -297,7 +302,7 @@ class MPCPolicy(BasePolicy):
 
         The first weight plans from the planner's initial guess; each later one continues from the
         previous attempt's plan (the second restarts from the guess), until a plan is dynamically
-        consistent (status ``converged`` or ``max_iterations`` with virtual control below
+        consistent (status in :data:`USABLE`, finite, with virtual control below
         ``virtual_control_tol * N``). If none is, the last attempt is returned with status ``failed``
         and a message saying so (the policy then brakes and re-plans cold on the next step).
         """
@@ -305,7 +310,8 @@ class MPCPolicy(BasePolicy):
         res: ScpResult | None = None
         tried: list[str] = []
         for i, w in enumerate(weights):
-            initial = None if i < 2 or res is None else (res.states, res.inputs)
+            keep = res is not None and np.all(np.isfinite(res.states)) and np.all(np.isfinite(res.inputs))
+            initial = (res.states, res.inputs) if i >= 2 and res is not None and keep else None
             res = self._with_weight(w).plan(
                 x, x_goal, initial=initial, max_iterations=self.cold_iterations, arrival_step=arrival
             )
@@ -315,33 +321,6 @@ class MPCPolicy(BasePolicy):
         assert res is not None
         note = "no dynamically consistent cold plan; " + "; ".join(tried)
         return replace(res, status="failed", message=note)
-
-    def _input_velocity_matrix(self, x: FloatArray, u: FloatArray) -> FloatArray:
-        """B_v (3, 3): velocity rows of the discrete input matrix at (x, u)."""
-        c = self.planner.config
-        _, b, _ = linearize(x[None], u[None], c.dt, c.params, c.dynamics, c.substeps)
-        return b[0, 3:, :]
-
-    def _update_disturbance(self, x: FloatArray, mem: _Memory, w_hat: FloatArray) -> FloatArray:
-        assert mem.v_pred is not None
-        u_prev = mem.info.get("applied", np.zeros(3))
-        bv = self._input_velocity_matrix(mem.info["x"], u_prev)
-        innovation = np.linalg.solve(bv, x[3:] - mem.v_pred)
-        return np.clip(w_hat + self.disturbance_gain * innovation, -self.u_max, self.u_max)
-
-    def _compensate(
-        self, x: FloatArray, u_plan: FloatArray, w_hat: FloatArray, mem: _Memory | None, info: dict[str, Any]
-    ) -> tuple[FloatArray, dict[str, Any]]:
-        """Apply u_plan - w_hat within the limits; remember the predicted next velocity."""
-        c = self.planner.config
-        u = np.clip(u_plan - w_hat, -self.u_max, self.u_max)
-        info = {**info, "w_hat": w_hat.copy(), "applied": u, "x": x.copy()}
-        if mem is not None:
-            mem.w_hat = w_hat
-            # the plant with disturbance w_hat under input u: f_d(x, u) + B (w_hat) to first order
-            x_next = discrete_step(x, u, c.dt, c.params, c.dynamics, c.substeps)
-            mem.v_pred = x_next[3:] + self._input_velocity_matrix(x, u) @ w_hat
-        return u, info
 
     def _predict(self, obs: FloatArray) -> FloatArray:
         o = split_observation(obs)

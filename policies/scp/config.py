@@ -27,7 +27,16 @@ PAPER_R: tuple[float, ...] = (0.1, 0.1, 0.001)
 QP_SOLVERS: tuple[str, ...] = ("piqp", "osqp")
 SCP_SOLVERS: tuple[str, ...] = (*QP_SOLVERS, "cvxpy", "cvxpy_rebuild")
 TRUST_REGIONS: tuple[str, ...] = ("fixed", "adaptive")
-STATUSES: tuple[str, ...] = ("converged", "max_iterations", "infeasible", "failed")
+#: ``converged``: a finished plan within every limit that ends at the goal (end-effector within
+#: ``goal_tolerance``, slower than ``speed_tolerance``); ``goal_not_reached``: a settled plan within the
+#: limits that ends short of the goal (``ScpResult.binding`` says which limit stops it);
+#: ``infeasible``: no plan within the limits (a subproblem without solution, or a settled plan still
+#: beyond a limit); ``max_iterations``; ``failed`` (solver error, trust-region collapse, closed-loop check).
+STATUSES: tuple[str, ...] = ("converged", "goal_not_reached", "max_iterations", "infeasible", "failed")
+#: The planner's settings presets: ``safe`` (the default: joint-speed limits, joint ranges and actuator
+#: limits are constraints) and ``paper`` (the paper's §4 problem: no joint-speed limits; its plans ask the
+#: boom for ~0.41 m/s, 2.4x what the XL430 deployer can). Values: the ScpConfig fields they set.
+PRESETS: dict[str, dict[str, Any]] = {"safe": {}, "paper": {"speed_limits": False}}
 
 # --- SCvx constants no caller tunes (Mao, Szmuk & Acikmese 2016 use the same roles) --------------------
 TRUST_RADIUS_MIN = 1e-4  # eta_lb: the adaptive radius below which the trust region has collapsed
@@ -93,7 +102,7 @@ class ScpConfig:
     N: int = 100  # horizon, number of inputs
     dt: float = 0.1  # control period, s
     substeps: int = 1  # RK4 substeps per period of f_d
-    speed_limits: bool | None = None  # |qd| <= params.qd_max; default: on for torque models
+    speed_limits: bool = True  # |qd| <= params.qd_max (off: the paper's problem, ScpConfig.paper)
     constraints: tuple[StageConstraint, ...] = ()  # extra g(x, u) <= 0, linearized each iteration
     # SCvx (Mao, Szmuk & Acikmese 2016)
     trust_region: str | None = None  # fixed (the paper's: every step taken) or adaptive (SCvx ratio test)
@@ -106,6 +115,9 @@ class ScpConfig:
     cost_tol: float = 1e-6  # eps_abs: stop on |J_i - J_i-1| < cost_tol (adaptive: predicted too)
     stationarity_tol: float = 1e-4  # eps_rel: stop when predicted decrease < cost_tol + this * J
     max_iterations: int = 50  # iteration cap (linearizations)
+    # the goal test of a settled plan (the env's success test): else status goal_not_reached
+    goal_tolerance: float = 0.03  # end-effector distance of the plan's final state from the goal, m
+    speed_tolerance: float = 0.05  # end-effector speed at the plan's final state, m/s
     # this planner
     feedback_rollout: bool | None = None  # every iterate a TV-LQR closed-loop rollout; torque default
     tail_aids: bool | None = None  # the SCvx tail safeguards (docs/scp_design.md); torque default
@@ -126,7 +138,9 @@ class ScpConfig:
                 not isinstance(v, bool) and int(v) == v and v >= 1,
                 f"{name} must be an integer >= 1, got {v!r}",
             )
-        for name in ("dt", "trust_radius", "cost_tol", "virtual_control_tol"):
+        positive = ("dt", "trust_radius", "cost_tol", "virtual_control_tol", "goal_tolerance")
+        positive += ("speed_tolerance",)
+        for name in positive:
             v = getattr(self, name)
             _check(bool(np.isfinite(v) and v > 0), f"{name} must be finite and > 0, got {v!r}")
         r_lo, r_hi = TRUST_RADIUS_MIN, TRUST_RADIUS_MAX
@@ -169,30 +183,43 @@ class ScpConfig:
         return replace(self, **{k: v for k, v in defaults.items() if getattr(self, k) is None})
 
     @classmethod
-    def from_env_config(cls, config: EnvConfig, **overrides: Any) -> ScpConfig:
-        """Settings matching an env's configuration (model, params, limits, dt, substeps, Q, R), then
-        ``overrides`` (ScpConfig fields; unknown names raise ``ValueError``)."""
+    def paper(cls, **overrides: Any) -> ScpConfig:
+        """The paper's §4 problem (preset ``paper``: no joint-speed limits), then ``overrides``."""
+        return cls(**{**preset_fields("paper"), **overrides})
+
+    @classmethod
+    def from_env_config(cls, config: EnvConfig, preset: str = "safe", **overrides: Any) -> ScpConfig:
+        """Settings matching an env's configuration (model, params, limits, dt, substeps, Q, R, goal
+        tolerances), then the ``preset``'s fields (:data:`PRESETS`), then ``overrides`` (ScpConfig
+        fields; unknown names raise ``ValueError``)."""
         check_fields(overrides)
         base: dict[str, Any] = {
             "dynamics": config.dynamics, "params": config.params, "u_max": tuple(config.u_max),
             "dt": config.dt, "substeps": config.substeps, "Q": tuple(config.Q), "R": tuple(config.R),
+            "goal_tolerance": config.goal_tolerance, "speed_tolerance": config.speed_tolerance,
         }  # fmt: skip
-        return cls(**{**base, **overrides})
+        return cls(**{**base, **preset_fields(preset), **overrides})
 
 
 def model_defaults(config: ScpConfig) -> dict[str, Any]:
     """The per-model values of the ``None`` fields: torque models run SCvx in single shooting (feedback
-    rollouts) with speed limits, virtual control and the tail aids; ``accel`` runs the paper's loop."""
+    rollouts) with virtual control and the tail aids; ``accel`` runs the paper's loop."""
     torque = config.torque
     fb = torque if config.feedback_rollout is None else config.feedback_rollout
     return {
-        "speed_limits": torque,
         "trust_region": "adaptive" if torque else "fixed",
         "virtual_control_weight": (VC_WEIGHT_ROLLOUT if fb else VC_WEIGHT_SHOOTING) if torque else math.inf,
         "feedback_rollout": fb,
         "tail_aids": torque,
         "solver_eps": 1e-6 if config.solver == "osqp" else 1e-9,
     }
+
+
+def preset_fields(preset: str) -> dict[str, Any]:
+    """The ScpConfig fields of settings preset ``preset`` (:data:`PRESETS`); ``ValueError`` if unknown."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown planner preset {preset!r}; accepted: {sorted(PRESETS)}")
+    return dict(PRESETS[preset])
 
 
 def check_fields(overrides: dict[str, Any]) -> None:
@@ -208,7 +235,9 @@ class ScpResult:
     """The outcome of :meth:`SCPPlanner.plan` (only status ``converged`` is a finished plan).
 
     Attributes:
-        status: ``converged``, ``max_iterations``, ``infeasible`` (a subproblem had no solution) or
+        status: one of :data:`STATUSES`: ``converged`` (at the goal within every limit),
+            ``goal_not_reached`` (settled within the limits, short of the goal), ``max_iterations``,
+            ``infeasible`` (a subproblem had no solution, or the settled plan is beyond a limit) or
             ``failed`` (solver failure, trust region collapsed, or the closed-loop check failed).
         states, inputs: the plan (N+1, 6) and (N, 3) (the last accepted iterate; the guess if none).
         costs: the paper's J (with the call's stage weights) of each accepted iterate.
@@ -221,6 +250,13 @@ class ScpResult:
         dynamics_defect: max |x_{k+1} - f_d(x_k, u_k)| of the plan.
         trust_radii: the radius of each iteration; next_trust_radius: the one left for a next call.
         message: why it stopped.
+        final_error: end-effector distance of the plan's final state from the goal, m.
+        final_speed: end-effector speed at the plan's final state, m/s.
+        binding: the limits the plan is held by, by ``constraint_max`` name: those it exceeds (beyond
+            1e-6 of the limit's scale) or, if none, those it rides (within 0.1 %: inputs and speeds
+            anywhere on the plan, joint ranges at its final state, extra constraints within 1e-3).
+        gains: the TV-LQR gains K (N, 3, 6) of the plan's closed-loop rollout (u = u_k + K_k (x - x_k)),
+            None where the planner ran none (``accel``; an RTI step).
     """
 
     status: str
@@ -236,6 +272,10 @@ class ScpResult:
     next_trust_radius: float
     qp_times: list[float]
     message: str = ""
+    final_error: float = float("nan")
+    final_speed: float = float("nan")
+    binding: tuple[str, ...] = ()
+    gains: FloatArray | None = field(default=None, repr=False)
 
     @property
     def success(self) -> bool:

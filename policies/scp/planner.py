@@ -30,6 +30,7 @@ from policies.scp.subproblem import (
     model_value,
     slack_weights,
 )
+from reachboom_gym.model import forward_kinematics, jacobian
 
 
 @dataclass
@@ -61,6 +62,7 @@ class PlanState:
     trace: list[dict[str, float]] = field(default_factory=list)
     status: str = "max_iterations"
     message: str = ""
+    gains: FloatArray | None = None  # TV-LQR gains (N, 3, 6) of the iterate's closed-loop rollout
 
 
 @dataclass
@@ -107,9 +109,11 @@ class SCPPlanner:
         self.last_trace: list[dict[str, float]] = []  # per-iteration record of the last adaptive plan
 
     @classmethod
-    def from_env(cls, env: Any, **overrides: Any) -> SCPPlanner:
-        """A planner with the model, params, limits, dt, substeps and weights of ``env.unwrapped.config``."""
-        return cls(ScpConfig.from_env_config(env_config(env), **overrides))
+    def from_env(cls, env: Any, preset: str = "safe", **overrides: Any) -> SCPPlanner:
+        """A planner with the model, params, limits, dt, substeps, weights and goal tolerances of
+        ``env.unwrapped.config``, the settings ``preset`` (``safe``: joint-speed limits on; ``paper``: the
+        paper's problem, :data:`~policies.scp.config.PRESETS`) and ``overrides`` (ScpConfig fields)."""
+        return cls(ScpConfig.from_env_config(env_config(env), preset, **overrides))
 
     # ----------------------------------------------------------------- public helpers
     def initial_guess(self, x0: FloatArray, x_goal: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -196,7 +200,15 @@ class SCPPlanner:
                 only k = N (the paper's J). ``costs`` use these weights.
 
         Returns:
-            An :class:`ScpResult`; only status ``converged`` is a finished plan.
+            An :class:`ScpResult`; only status ``converged`` is a finished plan: a settled plan that ends
+            short of the goal is ``goal_not_reached``, one still beyond a limit ``infeasible`` (with
+            ``final_error`` and ``binding`` saying how far and why).
+
+        Raises:
+            ValueError: a malformed argument, or x0's joint positions outside the joint range by more
+                than 1e-6 of its half-range (within that, x0 is clamped into it). A joint cannot be
+                beyond its stop: project a noisy measurement first (:class:`~policies.mpc.MPCPolicy`
+                does).
         """
         t_start = time.perf_counter()
         st = self._start(x0, x_goal, initial, max_iterations, trust_radius, arrival_step, fresh=True)
@@ -217,6 +229,8 @@ class SCPPlanner:
         self.last_trace, self._duals = st.trace, st.duals
         if st.status == "converged":
             self._check_rollout(st)
+        if st.status == "converged":
+            self._check_goal(st)
         return self._result(st, t_start)
 
     def rti_step(
@@ -261,7 +275,7 @@ class SCPPlanner:
         """The validated arguments as a fresh :class:`PlanState` (``ValueError`` before any change)."""
         c, p = self.config, self.problem
         weights = p.stage_weights(arrival_step)
-        x0, x_goal = _check_state("x0", x0), _check_state("x_goal", x_goal)
+        x0, x_goal = _check_range(_check_state("x0", x0), p), _check_state("x_goal", x_goal)
         cap = c.max_iterations if max_iterations is None else int(max_iterations)
         if cap < 1:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
@@ -451,7 +465,7 @@ class SCPPlanner:
         """SCvx step 4: the candidate becomes the iterate."""
         if adaptive:
             st.merit = step.merit
-        st.xs, st.us, st.vnorm = step.xs, step.us, step.vnorm
+        st.xs, st.us, st.vnorm, st.gains = step.xs, step.us, step.vnorm, step.gains
         st.costs.append(step.cost)
 
     def _converged(self, st: PlanState, step: _Step, adaptive: bool) -> bool:
@@ -490,7 +504,7 @@ class SCPPlanner:
         c = self.config
         final = c.torque and not c.feedback_rollout
         if final:
-            xr, ur, _ = rollouts.feedback_rollout(self.problem, st.xs, st.us, st.x0)
+            xr, ur, st.gains = rollouts.feedback_rollout(self.problem, st.xs, st.us, st.x0)
             st.gap = float(np.max(np.abs(xr - st.xs))) if np.all(np.isfinite(xr)) else float("inf")
             st.xs, st.us = xr, ur
             st.costs.append(self.problem.cost(xr, ur, st.x_goal, st.weights))
@@ -500,15 +514,74 @@ class SCPPlanner:
                 f"closed-loop rollout left the converged iterate by {st.gap:.3g} > {cfg.FEEDBACK_TOL:g}"
             )
 
+    def _check_goal(self, st: PlanState) -> None:
+        """A settled plan is ``converged`` only if it is within every limit and ends at the goal: else
+        ``infeasible`` (beyond a limit) or ``goal_not_reached`` (short of it), the message saying how far
+        and which limit binds."""
+        c = self.config
+        values = self.constraint_values(st.xs, st.us)
+        beyond, riding = self._binding(st.xs, st.us, values)
+        err, speed = _end_error(st.xs, st.x_goal)
+        if beyond:
+            st.status = "infeasible"
+            worst = ", ".join(f"{n} by {values[n]:.3g}" for n in beyond)
+            st.message = f"settled beyond a limit ({worst}); ends {err:.3g} m from the goal"
+        elif err > c.goal_tolerance or speed > c.speed_tolerance:
+            st.status = "goal_not_reached"
+            held = ", ".join(riding) if riding else "the horizon (no limit active)"
+            outside = self._goal_outside(st.x_goal)
+            st.message = (
+                f"settled {err:.3g} m from the goal (tolerance {c.goal_tolerance:g} m), end-effector speed "
+                f"{speed:.3g} m/s (tolerance {c.speed_tolerance:g}); held by {held}" + outside
+            )
+
+    def _goal_outside(self, x_goal: FloatArray) -> str:
+        p = self.config.params
+        lo, hi = np.asarray(p.q_min), np.asarray(p.q_max)
+        bad = [f"q[{j}] = {x_goal[j]:.4g} outside [{lo[j]:.4g}, {hi[j]:.4g}]"
+               for j in range(3) if not lo[j] <= x_goal[j] <= hi[j]]  # fmt: skip
+        return f"; the goal is outside the joint range: {', '.join(bad)}" if bad else ""
+
+    def _binding(
+        self, xs: FloatArray, us: FloatArray, values: dict[str, float]
+    ) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """The limits a plan exceeds (beyond 1e-6 of the limit's scale; extra constraints beyond 1e-6 in
+        their units) and those it rides (within 0.1 %: inputs and speeds on any stage, joint ranges at
+        the final state; extra constraints within 1e-3)."""
+        c, p = self.config, self.problem
+        par = c.params
+        lo, hi = np.asarray(par.q_min), np.asarray(par.q_max)
+        half = 0.5 * (hi - lo)
+        excess = {"u_max": float(np.max((np.abs(us) - p.u_max) / p.u_max)),
+                  "q_range": float(np.max(np.maximum(xs[:, :3] - hi, lo - xs[:, :3]) / half))}  # fmt: skip
+        ride = {"u_max": excess["u_max"],
+                "q_range": float(np.max(np.maximum(xs[-1, :3] - hi, lo - xs[-1, :3]) / half))}  # fmt: skip
+        if c.speed_limits:
+            qd = np.asarray(par.qd_max)
+            excess["qd_max"] = ride["qd_max"] = float(np.max((np.abs(xs[1:, 3:]) - qd) / qd))
+        beyond = [n for n, v in excess.items() if v > 1e-6]
+        riding = [n for n, v in ride.items() if v >= -1e-3]
+        for con in c.constraints:
+            v = values.get(con.name, float("-inf"))
+            if v > 1e-6:
+                beyond.append(con.name)
+            elif v >= -1e-3:
+                riding.append(con.name)
+        return tuple(beyond), tuple(riding)
+
     def _result(self, st: PlanState, t_start: float) -> ScpResult:
         if not st.message:
             st.message = f"stopped after {st.cap} iterations"
         defect = float(np.max(np.abs(self.dynamics_defect(st.xs, st.us))))
+        values = self.constraint_values(st.xs, st.us)
+        beyond, riding = self._binding(st.xs, st.us, values)
+        err, speed = _end_error(st.xs, st.x_goal)
         return ScpResult(
             status=st.status, states=st.xs, inputs=st.us, costs=st.costs, iterations=st.iteration,
-            solve_time=time.perf_counter() - t_start, constraint_max=self.constraint_values(st.xs, st.us),
+            solve_time=time.perf_counter() - t_start, constraint_max=values,
             virtual_control_norm=st.vnorm, dynamics_defect=defect, trust_radii=st.radii,
-            next_trust_radius=st.radius, qp_times=st.qp_times, message=st.message,
+            next_trust_radius=st.radius, qp_times=st.qp_times, message=st.message, final_error=err,
+            final_speed=speed, binding=beyond or riding, gains=st.gains,
         )  # fmt: skip
 
     @staticmethod
@@ -521,6 +594,32 @@ def _check_state(name: str, x: ArrayLike) -> FloatArray:
     if arr.shape != (6,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be a finite state (6,) [q (rad, rad, m), qd], got {x!r}")
     return arr
+
+
+def _check_range(x0: FloatArray, problem: Problem) -> FloatArray:
+    """x0 with its joint positions clamped into the range; ``ValueError`` if one is beyond it by more than
+    1e-6 of the half-range (a joint cannot be beyond its stop: a measurement that is must be projected)."""
+    lo, hi = problem.x_true[0][:3], problem.x_true[1][:3]
+    tol = 1e-6 * problem.half[:3]
+    bad = (x0[:3] < lo - tol) | (x0[:3] > hi + tol)
+    if np.any(bad):
+        j = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"x0 joint {j} position {x0[j]:.6g} is outside the joint range [{lo[j]:.6g}, {hi[j]:.6g}] "
+            "(rad, rad, m); project it into the range first (MPCPolicy does)"
+        )
+    out = x0.copy()
+    out[:3] = np.clip(x0[:3], lo, hi)
+    return out
+
+
+def _end_error(xs: FloatArray, x_goal: FloatArray) -> tuple[float, float]:
+    """End-effector distance (m) of the final state of xs (N+1, 6) from x_goal (6,), and its speed (m/s)."""
+    q, qd = xs[-1, :3], xs[-1, 3:]
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        return float("inf"), float("inf")
+    err = float(np.linalg.norm(forward_kinematics(q) - forward_kinematics(x_goal[:3])))
+    return err, float(np.linalg.norm(jacobian(q) @ qd))
 
 
 def _check_guess(initial: tuple[ArrayLike, ArrayLike], n: int) -> tuple[FloatArray, FloatArray]:
