@@ -6,14 +6,13 @@ error is lumped into, estimates them with the state from the measurements, and p
 
 - an *input* disturbance w (3,) in the action's units, q'' = u + w, constant up to a random walk. It
   lumps joint friction, a computed-torque inner loop's offset, a plant heavier or lighter than the
-  model: everything that makes the joint accelerate differently from what was commanded;
-- optionally an *output* disturbance b (3,) on the measured rates (a velocity-sensor bias:
-  qd_measured = qd + b), the only output disturbance this model can observe: a constant offset on the
-  measured q is indistinguishable from q itself ([[A - I, B_d], [C, C_d]] loses rank), which is why a
-  direction-blind length calibration (the boom's hysteresis) cannot be estimated away.
+  model: everything that makes the joint accelerate differently from what was commanded. An output
+  disturbance on the measured q could not be estimated: a constant offset on the measured q is
+  indistinguishable from q itself ([[A - I, B_d], [C, C_d]] loses rank), which is why a direction-blind
+  length calibration (the boom's hysteresis) cannot be estimated away.
 
-Per joint the augmented state is z = [q, qd, w(, b)], the exact discretization over the period dt
-with u held (:func:`accel_disturbance_model`), measured y = [q, qd] (+ b) with white noise of std
+Per joint the augmented state is z = [q, qd, w], the exact discretization over the period dt
+with u held (:func:`accel_disturbance_model`), measured y = [q, qd] with white noise of std
 (sigma_q, sigma_qd). :class:`KalmanFilter` is the plain linear filter (predict with the applied input,
 update with the measurement; Joseph-form covariance update).
 
@@ -111,15 +110,14 @@ def accel_disturbance_model(
     sigma_qd: ArrayLike,
     sigma_accel: ArrayLike,
     sigma_w: ArrayLike,
-    velocity_bias: bool = False,
-    sigma_b: ArrayLike = 1e-4,
 ) -> LinearModel:
-    """The accel double integrator of 3 joints augmented with disturbance states, discretized exactly.
+    """The accel double integrator of 3 joints augmented with input-disturbance states, discretized
+    exactly.
 
-    States, joint-major: for joint i ``q_i, qd_i, w_i`` (then ``b_i`` with ``velocity_bias``); w_i is
-    the input disturbance (q_i'' = u_i + w_i), b_i the bias of the measured rate. Process noise: white
-    acceleration of std ``sigma_accel`` over the period (q, qd rows; the usual discrete white-noise
-    acceleration model) and random walks of w, b with per-period std ``sigma_w``, ``sigma_b``.
+    States, joint-major: for joint i ``q_i, qd_i, w_i``; w_i is the input disturbance (q_i'' = u_i +
+    w_i). Process noise: white acceleration of std ``sigma_accel`` over the period (q, qd rows; the
+    usual discrete white-noise acceleration model) and a random walk of w with per-period std
+    ``sigma_w``.
 
     Args:
         dt: control period, s (> 0).
@@ -127,19 +125,16 @@ def accel_disturbance_model(
         sigma_qd: measurement noise std of qd (3,) or scalar, rad/s, rad/s, m/s.
         sigma_accel: unmodelled acceleration std (3,) or scalar, rad/s^2, rad/s^2, m/s^2.
         sigma_w: per-period random-walk std of w (3,) or scalar, action units (>= 0).
-        velocity_bias: add the rate-bias states b.
-        sigma_b: per-period random-walk std of b (3,) or scalar, rad/s, rad/s, m/s.
 
     Returns:
-        the model (n = 9 or 12 states, m = 3 inputs, p = 6 measurements ordered q (3), qd (3)).
+        the model (n = 9 states, m = 3 inputs, p = 6 measurements ordered q (3), qd (3)).
     """
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be finite and > 0 s, got {dt!r}")
     sq, sv = _positive_triple("sigma_q", sigma_q), _positive_triple("sigma_qd", sigma_qd)
     sa = _positive_triple("sigma_accel", sigma_accel, allow_zero=True)
     sw = _positive_triple("sigma_w", sigma_w, allow_zero=True)
-    sb = _positive_triple("sigma_b", sigma_b, allow_zero=True)
-    k = 4 if velocity_bias else 3
+    k = 3
     n = 3 * k
     a, b, c, q = np.zeros((n, n)), np.zeros((n, 3)), np.zeros((6, n)), np.zeros((n, n))
     names: list[str] = []
@@ -153,11 +148,6 @@ def accel_disturbance_model(
         q[o : o + 2, o : o + 2] = sa[i] ** 2 * np.outer(g, g)
         q[o + 2, o + 2] = sw[i] ** 2
         names += [f"q{i}", f"qd{i}", f"w{i}"]
-        if velocity_bias:
-            a[o + 3, o + 3] = 1.0
-            c[3 + i, o + 3] = 1.0
-            q[o + 3, o + 3] = sb[i] ** 2
-            names.append(f"b{i}")
     r = np.diag(np.concatenate((sq**2, sv**2)))
     return LinearModel(a, b, c, q, r, tuple(names))
 
@@ -465,7 +455,7 @@ class DelayBank:
 #: 0.5, 0.3: 100 %, 1.0: 100 % but sensor noise 0.01 falls to 80 %). What it cost on a single
 #: undelayed filter: integral action fought a 3-period delay and a deploy-rate cap (the estimate wound
 #: up while the plant could not follow); the delay bank and the cap identification (``DelayBank``)
-#: remove both with this tuning unchanged (``mpc_robust``; ``mpc_kf`` is the plain filter alone).
+#: remove both with this tuning unchanged (``mpc_robust``).
 DEFAULT_SIGMA_Q = 0.01
 DEFAULT_SIGMA_QD = 0.1
 #: sigma_accel as a fraction of the actuator limit.
@@ -482,27 +472,26 @@ RATE_CAP_CHANGE_FRACTION = 0.1
 
 
 class EstimatingPolicy(BasePolicy):
-    """Any policy behind a Kalman filter (see the module docstring); offset-free with ``compensate``.
+    """Any policy behind a Kalman filter bank, offset-free (see the module docstring).
 
     Args:
         inner: a policy with SB3's ``predict`` (and optionally ``reset``) acting on 15-float observations.
         filter_factory: a fresh :class:`KalmanFilter` per environment index, whose model has states named
-            ``q<i>``, ``qd<i>`` (and ``w<i>`` for the input disturbance) and 6 measurements [q, qd].
+            ``q<i>``, ``qd<i>``, ``w<i>`` (the input disturbance) and 6 measurements [q, qd].
         u_max: actuator limits (3,), the action's units.
-        compensate: apply u_inner - w_hat (offset-free); False: filter only.
         q_range: (q_min (3,), q_max (3,)) joint range (rad, rad, m) the estimate is projected into, or
             None. A joint cannot be beyond its stop, while a noisy reading at the stop can be (the
             boom starts retracted at d_min): a planner whose state bounds are the range would be handed
             an infeasible initial state.
-        w_bound: the compensated disturbance is clipped to +-w_bound * u_max (anti-windup; 1: the
-            limits themselves).
-        delays: candidate actuation delays, control periods, of the :class:`DelayBank` (default: none).
-        predict_delay: hand the inner policy the state the most probable delay ahead (Smith
-            predictor); False: the filtered state now.
-        delay_floor: least posterior probability of a candidate delay.
+        delays: candidate actuation delays, control periods, of the :class:`DelayBank` (default: none);
+            the inner policy is handed the state the most probable delay ahead (Smith predictor).
         identify_rate_caps: identify joint speed caps online (see :meth:`DelayBank._identify_caps`);
             a plateau must contradict a rate change of :data:`RATE_CAP_CHANGE_FRACTION` * qd_max.
         qd_max: joint speed limits (3,) rad/s, rad/s, m/s (needed with ``identify_rate_caps``).
+        speed_demand_max: (3,) rad/s, rad/s, m/s, or None: clip each command so the speed it asks of a
+            joint from the state handed to the inner policy (the accel model's q̇ + u dt) stays within
+            this. The compensated command u_inner - w_hat can ask for more than the inner plan's speed
+            limits (friction compensation at the limit speed); this keeps it where the motor can follow.
 
     ``last_info`` adds the estimate of environment 0: ``x_hat`` (the state handed to the inner policy,
     (6,)), ``w_hat`` (3,), ``delay_hat`` (periods), ``delay_probabilities`` (len(delays),) and
@@ -514,14 +503,11 @@ class EstimatingPolicy(BasePolicy):
         inner: Any,
         filter_factory: Any,
         u_max: ArrayLike,
-        compensate: bool = True,
         q_range: tuple[ArrayLike, ArrayLike] | None = None,
-        w_bound: float = 1.0,
         delays: Sequence[int] = (0,),
-        predict_delay: bool = True,
-        delay_floor: float = 1e-3,
         identify_rate_caps: bool = False,
         qd_max: ArrayLike | None = None,
+        speed_demand_max: ArrayLike | None = None,
     ) -> None:
         super().__init__(u_max, clip=True)
         self.rate_cap_change: FloatArray | None = None
@@ -529,17 +515,14 @@ class EstimatingPolicy(BasePolicy):
             if qd_max is None:
                 raise ValueError("identify_rate_caps needs qd_max (the joint speed limits, 3 numbers > 0)")
             self.rate_cap_change = RATE_CAP_CHANGE_FRACTION * _positive_triple("qd_max", qd_max)
+        self.speed_demand_max = (
+            None if speed_demand_max is None else _positive_triple("speed_demand_max", speed_demand_max)
+        )
         probe = filter_factory()
         if not isinstance(probe, KalmanFilter) or probe.model.C.shape[0] != 6:
             raise ValueError("filter_factory must make KalmanFilters measuring [q (3), qd (3)]")
-        DelayBank(filter_factory, delays, delay_floor, self.rate_cap_change)  # validates delays and floor
+        DelayBank(filter_factory, delays)  # validates delays
         self.delays = tuple(int(d) for d in delays)
-        self.delay_floor = float(delay_floor)
-        self.predict_delay = bool(predict_delay)
-        if not (np.isfinite(w_bound) and 0.0 < w_bound <= 1.0):
-            raise ValueError(f"w_bound must be in (0, 1] (a fraction of u_max), got {w_bound!r}")
-        self.w_bound = float(w_bound)
-        self.w_max = self.w_bound * self.u_max
         if q_range is None:
             self.q_lo, self.q_hi = np.full(3, -np.inf), np.full(3, np.inf)
         else:
@@ -551,14 +534,13 @@ class EstimatingPolicy(BasePolicy):
                 )
         if not callable(getattr(inner, "predict", None)):
             raise ValueError(f"inner must have predict(obs, ...), got {inner!r}")
-        self.iq, self.iqd = probe.indices("q"), probe.indices("qd")
         names = probe.model.state_names
-        self.iw = probe.indices("w") if all(f"w{i}" in names for i in range(3)) else None
-        if compensate and self.iw is None:
-            raise ValueError("compensate=True needs a filter with input-disturbance states w0..w2")
+        if not all(f"w{i}" in names for i in range(3)):
+            raise ValueError("the filter needs input-disturbance states w0..w2 (offset-free compensation)")
+        self.iq, self.iqd, self.iw = probe.indices("q"), probe.indices("qd"), probe.indices("w")
+        self.dt = float(probe.model.A[self.iq[0], self.iqd[0]])
         self.inner = inner
         self.filter_factory = filter_factory
-        self.compensate = bool(compensate)
         self._filters: dict[int, DelayBank] = {}
         self._starts: set[int] = set()
         self.last_estimate: dict[int, FloatArray] = {}
@@ -575,35 +557,28 @@ class EstimatingPolicy(BasePolicy):
         sigma_qd: ArrayLike = DEFAULT_SIGMA_QD,
         sigma_accel: ArrayLike | None = None,
         sigma_w: ArrayLike | None = None,
-        compensate: bool = True,
-        velocity_bias: bool = False,
         q_range: tuple[ArrayLike, ArrayLike] | None = None,
-        w_bound: float = 1.0,
-        w_prior: float = 1.0,
         delays: Sequence[int] = (0,),
-        predict_delay: bool = True,
-        delay_floor: float = 1e-3,
         identify_rate_caps: bool = False,
         qd_max: ArrayLike | None = None,
+        speed_demand_max: ArrayLike | None = None,
     ) -> EstimatingPolicy:
         """The wrapper with the accel-model filter of :func:`accel_disturbance_model` (see its args);
         ``sigma_accel=None`` is :data:`DEFAULT_ACCEL_RATE` * u_max, ``sigma_w=None``
-        :data:`DEFAULT_DISTURBANCE_RATE` * u_max; the initial std of the disturbance states is ``w_prior``
-        * u_max. ``q_range``, ``w_bound``, ``delays``, ``predict_delay``, ``delay_floor``,
-        ``identify_rate_caps``, ``qd_max``: as in the constructor."""
+        :data:`DEFAULT_DISTURBANCE_RATE` * u_max; the initial std of the disturbance states is u_max.
+        ``q_range``, ``delays``, ``identify_rate_caps``, ``qd_max``, ``speed_demand_max``: as in the
+        constructor."""
         um = np.asarray(u_max, dtype=float).reshape(-1)
         if um.shape != (3,) or not np.all(np.isfinite(um)) or np.any(um <= 0):
             raise ValueError(f"u_max must be 3 finite numbers > 0, got {u_max!r}")
         sw = DEFAULT_DISTURBANCE_RATE * um if sigma_w is None else sigma_w
         sa = DEFAULT_ACCEL_RATE * um if sigma_accel is None else sigma_accel
-        model = accel_disturbance_model(dt, sigma_q, sigma_qd, sa, sw, velocity_bias)
-        k = 4 if velocity_bias else 3
+        model = accel_disturbance_model(dt, sigma_q, sigma_qd, sa, sw)
         std = np.ones(model.n)
-        for i in range(3):
-            std[k * i + 2] = w_prior * um[i]
+        std[2::3] = um
         return cls(
-            inner, lambda: KalmanFilter(model, std), u_max, compensate, q_range, w_bound, delays,
-            predict_delay, delay_floor, identify_rate_caps, qd_max,
+            inner, lambda: KalmanFilter(model, std), u_max, q_range, delays, identify_rate_caps, qd_max,
+            speed_demand_max,
         )  # fmt: skip
 
     @classmethod
@@ -634,7 +609,7 @@ class EstimatingPolicy(BasePolicy):
             bank = self._filters.get(i)
             if bank is None:
                 bank = self._filters[i] = DelayBank(
-                    self.filter_factory, self.delays, self.delay_floor, self.rate_cap_change
+                    self.filter_factory, self.delays, rate_cap_change=self.rate_cap_change
                 )
                 self._starts.add(i)
             bank.step(np.concatenate((obs[i, _Q], obs[i, _QD])))
@@ -643,7 +618,7 @@ class EstimatingPolicy(BasePolicy):
             z = bank.x.copy()
             self.last_estimate[i] = z
             # Smith predictor: plan from the state the next command will act on
-            zp = self._project(bank.ahead(z)) if self.predict_delay and bank.delay > 0 else z
+            zp = self._project(bank.ahead(z)) if bank.delay > 0 else z
             filtered[i, _Q] = zp[self.iq]
             filtered[i, _QD] = zp[self.iqd]
             filtered[i, _PEE] = forward_kinematics(zp[self.iq])
@@ -651,13 +626,12 @@ class EstimatingPolicy(BasePolicy):
         self._starts.clear()
         u, _ = self.inner.predict(filtered, episode_start=starts, deterministic=True)
         u = np.asarray(u, dtype=float).reshape(obs.shape[0], 3)
-        w = np.zeros((obs.shape[0], 3))
-        if self.compensate:
-            assert self.iw is not None
-            w = np.array([self.last_estimate[i][self.iw] for i in range(obs.shape[0])])
-            w = np.clip(w, -self.w_max, self.w_max)
-            u = u - w
-        u = np.clip(u, -self.u_max, self.u_max)
+        w = np.array([self.last_estimate[i][self.iw] for i in range(obs.shape[0])])
+        w = np.clip(w, -self.u_max, self.u_max)
+        u = np.clip(u - w, -self.u_max, self.u_max)
+        if self.speed_demand_max is not None:  # |qd_hat + u dt| <= speed_demand_max
+            v, vm = filtered[:, _QD], self.speed_demand_max
+            u = np.clip(np.clip(u, (-vm - v) / self.dt, (vm - v) / self.dt), -self.u_max, self.u_max)
         for i in range(obs.shape[0]):
             self._filters[i].record(u[i])
         b0 = self._filters[0]

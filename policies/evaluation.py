@@ -10,8 +10,10 @@ suite is a list of :class:`Episode` (a reset seed and reset options). Per policy
 success rate, final end-effector error (m), time to goal (s, successful episodes), control effort
 sum u^T R u of the applied actions, peak |u| per joint of the requested actions, actuator-limit
 violations (steps whose requested action was beyond the limit, i.e. clipped by the env), constraint
-violation steps (any g > 0 in ``info["constraints"]``: limits, joint range, speed), and compute time
-per ``predict`` call (median and p99, ms).
+violation steps (:func:`count_violations` on the plant's true state: applied action beyond its limit,
+joint range left or a stop touched, joint speed beyond ``qd_max``, and for the accel model a command
+asking a joint for more than its speed limit), and compute time per ``predict`` call (median and p99,
+ms).
 """
 
 from __future__ import annotations
@@ -68,7 +70,7 @@ class EpisodeRecord:
         effort: sum of u^T R u of the applied actions.
         peak_u: max |requested u| per joint (3,).
         limit_violations: steps whose requested action exceeded the actuator limit.
-        constraint_violations: steps with any constraint value > 0 (limits, range, speed).
+        constraint_violations: steps beyond a limit on the true state (:func:`count_violations`).
         compute_times: wall time of each ``predict`` call, s.
         states: (T+1, 6) [q, qd]; p_ee: (T+1, 3) m; requested, applied: (T, 3); goal: (3,) m.
         policy_info: per-step ``policy.last_info`` if the policy has one (e.g. MPC fallbacks).
@@ -148,6 +150,7 @@ def run_episode(
     dt, r_diag = float(cfg.dt), np.asarray(cfg.R, dtype=float)
     o = split_observation(observation_array(obs))
     states, p_ee = [np.r_[o["q"], o["qd"]]], [np.asarray(info["p_ee"], float)]
+    true, contacts = [_true_state(env, states[0])], []
     req: list[FloatArray] = []
     app: list[FloatArray] = []
     times: list[float] = []
@@ -164,6 +167,8 @@ def run_episode(
         app.append(np.asarray(info["applied_action"], float))
         o = split_observation(observation_array(obs))
         states.append(np.r_[o["q"], o["qd"]])
+        true.append(_true_state(env, states[-1]))
+        contacts.append(np.asarray(info.get("contact", np.zeros(3)), dtype=float).reshape(3))
         p_ee.append(np.asarray(info["p_ee"], float))
         if hasattr(policy, "last_info"):
             pinfo.append(dict(policy.last_info))
@@ -182,7 +187,7 @@ def run_episode(
         effort=float(np.sum(r_diag * a_arr**2)),
         peak_u=np.max(np.abs(r_arr), axis=0).tolist(),
         limit_violations=int(np.sum(np.any(np.abs(r_arr) > lim, axis=1))),
-        constraint_violations=count_violations(env, states, a_arr),
+        constraint_violations=count_violations(env, true, a_arr, np.array(contacts)),
         compute_times=times,
         states=np.array(states) if keep_trajectory else None,
         p_ee=np.array(p_ee) if keep_trajectory else None,
@@ -193,18 +198,46 @@ def run_episode(
     )
 
 
-def count_violations(env: gym.Env, states: list[FloatArray], applied: FloatArray) -> int:
-    """Steps whose applied action (T, 3) or next state (states[1:], of T + 1) breaks a limit of ``env``.
+def _true_state(env: gym.Env, observed: FloatArray) -> FloatArray:
+    """The plant's true state (6,) (``env.unwrapped.state``, whatever a sensor perturbation shows the
+    policy), or ``observed`` for an env without one."""
+    state = getattr(env.unwrapped, "state", None)
+    return observed.copy() if state is None else np.asarray(state, dtype=float).reshape(6).copy()
 
-    The limits are the env's actuator limits, joint range and joint speed limits (its g > 0).
+
+def count_violations(
+    env: gym.Env,
+    states: Sequence[FloatArray] | FloatArray,
+    applied: FloatArray,
+    contacts: FloatArray | None = None,
+) -> int:
+    """Steps beyond a limit of ``env``, judged on the plant's true state.
+
+    Args:
+        env: the env (its config's limits: ``u_max``, ``params.q_min/q_max/qd_max``, ``dt``, model).
+        states: true states (T + 1, 6), [rad, rad, m, rad/s, rad/s, m/s], before and after each step.
+        applied: the applied actions (T, 3).
+        contacts: ``info["contact"]`` of each step (T, 3), -1/0/+1 at a joint stop (None: no stops).
+
+    A step counts if its applied action is beyond the actuator limit, its next state is outside the
+    joint range or touches a stop (a non-zero contact), its next joint speed exceeds ``qd_max``, or (the
+    accel model) its command asks a joint for more than its speed limit, |q̇_k + u_k dt| > q̇_max: the
+    motor would saturate, whatever the plant then does.
     """
     cfg = env.unwrapped.config  # type: ignore[attr-defined]
     p = cfg.params
-    xs = np.array(states[1:])
-    lim = np.asarray(cfg.u_max, float)
+    x = np.asarray(states, dtype=float).reshape(-1, 6)
+    xs = x[1:]
+    lim, qd_max = np.asarray(cfg.u_max, float), np.asarray(p.qd_max, float)
+    applied = np.asarray(applied, dtype=float).reshape(-1, 3)
     bad = np.any(np.abs(applied) > lim * (1 + 1e-12), axis=1)
     bad |= np.any(xs[:, :3] < np.asarray(p.q_min), axis=1) | np.any(xs[:, :3] > np.asarray(p.q_max), axis=1)
-    bad |= np.any(np.abs(xs[:, 3:]) > np.asarray(p.qd_max), axis=1)
+    bad |= np.any(np.abs(xs[:, 3:]) > qd_max, axis=1)
+    if contacts is not None and len(contacts):
+        bad |= np.any(np.asarray(contacts).reshape(-1, 3) != 0, axis=1)
+    if cfg.dynamics == "accel":
+        demand = x[:-1, 3:] + applied * float(cfg.dt)
+        bad |= np.any(np.abs(demand) > qd_max * (1 + 1e-12), axis=1)
     return int(np.sum(bad))
 
 

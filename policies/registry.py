@@ -8,6 +8,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
+from policies.base import env_config
 from policies.estimation import EstimatingPolicy
 from policies.mpc import MPCPolicy
 from policies.open_loop import OpenLoopPolicy
@@ -22,44 +25,48 @@ PolicyFactory = Callable[..., Any]
 #: joint held by stiction reads as a long delay), so the bank stays at the envelope's delays.
 ROBUST_DELAYS = (0, 1, 2, 3)
 
-#: Relative back-off of the joint-speed limits that ``mpc_robust_speed_limited`` plans to: the plan
-#: keeps |qd| <= 0.9 qd_max, so the tracking error of a perturbed plant (a delay, a push, friction,
-#: quantization: measured peak ratios 0.900-0.906 on the study's envelope) stays within the true limit.
+#: Relative back-off of the joint-speed limits of ``mpc_robust``: its MPC plans to (1 - margin) qd_max
+#: and the wrapper keeps each command's speed demand |q̇_hat + u dt| there, so the estimate's error on
+#: a perturbed plant (noise, delay, quantization) stays within the true limit.
 ROBUST_SPEED_MARGIN = 0.1
 
 
-def _robust_bank(env: Any, inner: Any) -> EstimatingPolicy:
-    """``inner`` behind the delay bank with speed-cap identification (``mpc_robust``'s estimator)."""
-    return EstimatingPolicy.from_env(env, inner, delays=ROBUST_DELAYS, identify_rate_caps=True)
+def _robust(env: Any, **kw: Any) -> EstimatingPolicy:
+    """``mpc_robust``: the safe MPC, speed limits backed off by :data:`ROBUST_SPEED_MARGIN`, behind the
+    delay bank with speed-cap identification and the speed-demand clip (:mod:`policies.estimation`)."""
+    cfg = env_config(env)
+    inner = MPCPolicy.from_env(env, speed_margin=ROBUST_SPEED_MARGIN, **kw)
+    demand = (1.0 - ROBUST_SPEED_MARGIN) * np.asarray(cfg.params.qd_max)
+    return EstimatingPolicy.from_env(
+        env, inner, delays=ROBUST_DELAYS, identify_rate_caps=True, speed_demand_max=demand
+    )
 
 
 _REGISTRY: dict[str, PolicyFactory] = {
     "pd": PDPolicy.from_env,
     "pd_saturated": lambda env, **kw: PDPolicy.from_env(env, saturate=True, **kw),
+    # SCP planned once per episode (the safe preset: joint-speed limits on); tracked on torque models
     "scp": OpenLoopPolicy.from_env,
+    # SCP-MPC, the safe default (joint-speed limits, ranges and actuator limits are constraints)
     "mpc": MPCPolicy.from_env,
-    "mpc_speed_limited": lambda env, **kw: MPCPolicy.from_env(env, speed_limits=True, **kw),
-    "mpc_offset_free": lambda env, **kw: MPCPolicy.from_env(env, disturbance_gain=0.3, **kw),
-    # SCP-MPC planning from a Kalman filter bank's estimate (policies.estimation.DelayBank): actuation
-    # delay 0-3 periods identified online (MMAE) and predicted through (Smith predictor), joint speed
-    # caps identified online, offset-free (input disturbance estimated and compensated)
-    "mpc_robust": lambda env, **kw: _robust_bank(env, MPCPolicy.from_env(env, **kw)),
-    # the same bank around the speed-limited MPC, with the speed limits backed off (ROBUST_SPEED_MARGIN)
-    "mpc_robust_speed_limited": lambda env, **kw: _robust_bank(
-        env, MPCPolicy.from_env(env, speed_limits=True, speed_margin=ROBUST_SPEED_MARGIN, **kw)
-    ),
-    # the same filter without the disturbance compensation (state estimation only)
-    "mpc_kf": lambda env, **kw: EstimatingPolicy.from_env(
-        env, MPCPolicy.from_env(env, **kw), compensate=False
-    ),
+    # the recommended SCP-MPC on an uncertain plant: planning from a Kalman filter bank's estimate
+    # (policies.estimation.DelayBank): actuation delay 0-3 periods identified online (MMAE) and
+    # predicted through (Smith predictor), joint speed caps identified online, offset-free (input
+    # disturbance estimated and compensated), speed limits backed off (ROBUST_SPEED_MARGIN)
+    "mpc_robust": _robust,
+    # the paper's problem (no joint-speed limits), for comparison: it asks the boom for more than the
+    # deployer can (unsafe on the motors)
+    "scp_paper": lambda env, **kw: OpenLoopPolicy.from_env(env, preset="paper", **kw),
+    "mpc_paper": lambda env, **kw: MPCPolicy.from_env(env, preset="paper", **kw),
 }
 
 
 #: Revision of a registered policy whose behaviour changed under the same name: the robustness study
 #: puts it in its cells' keys (``studies.robustness.StudyConfig.cells``), so a resumed study recomputes
 #: the changed policy's cells instead of reusing results of the old one. Bump it with every change
-#: of a policy's behaviour. mpc_robust 2: the delay bank and the speed-cap identification.
-POLICY_VERSIONS: dict[str, int] = {"mpc_robust": 2}
+#: of a policy's behaviour. mpc_robust 2: the delay bank and the speed-cap identification; 3: around the
+#: safe MPC with the speed back-off and the speed-demand clip. mpc, scp 2: the safe preset (speed limits).
+POLICY_VERSIONS: dict[str, int] = {"mpc_robust": 3, "mpc": 2, "scp": 2}
 
 
 def policy_version(name: str) -> int | None:
