@@ -73,7 +73,6 @@ def test_kalman_filter_estimates_a_constant_input_disturbance() -> None:
 
 def test_disturbance_models_are_observable_and_a_position_offset_is_not() -> None:
     assert accel_disturbance_model(DT, 0.01, 0.1, 0.01, 0.01).observable()
-    assert accel_disturbance_model(DT, 0.01, 0.1, 0.01, 0.01, velocity_bias=True).observable()
     # the same joint with a constant offset on the *measured position* (q_meas = q + d): unobservable
     a = np.array([[1.0, DT, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
     c = np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
@@ -147,10 +146,9 @@ def test_offset_free_compensation_removes_a_constant_bias_steady_state_error() -
         return PDPolicy.from_env(env, saturate=True)
 
     plain = _final_error(env, pd())
-    filtered = _final_error(env, EstimatingPolicy.from_env(env, pd(), compensate=False))
     offset_free = _final_error(env, EstimatingPolicy.from_env(env, pd()))
-    # PD alone (and PD behind a plain filter) settles where its gain balances the bias (5 cm) ...
-    assert plain > 0.04 and filtered > 0.04, (plain, filtered)
+    # PD alone settles where its gain balances the bias (5 cm) ...
+    assert plain > 0.04, plain
     # ... the estimated disturbance, compensated, removes the offset
     assert offset_free < 0.002, offset_free
 
@@ -209,29 +207,32 @@ def test_estimate_is_projected_into_the_joint_range() -> None:
     assert z[pol.iq[2]] == pytest.approx(d_min) and z[pol.iqd[2]] == 0.0
 
 
-def test_mpc_robust_speed_limited_keeps_the_true_speeds_within_the_backed_off_limits() -> None:
-    """The speed-limited bank plans to 0.9 qd_max and the plant stays there; mpc_robust does not."""
+def test_mpc_robust_keeps_the_true_speeds_and_demands_within_the_backed_off_limits() -> None:
+    """mpc_robust plans to 0.9 qd_max and clips each command's speed demand there: on a delayed plant
+    the true speeds and what the commands ask stay within the limits; the paper's MPC does not."""
     from policies.registry import ROBUST_SPEED_MARGIN
     from reachboom_gym.perturbations import make_env
 
     env = make_env("delay", 2, gravity="mars")  # a perturbed plant: the tracking error is not zero
     qd_max = np.asarray(env.unwrapped.config.params.qd_max)  # type: ignore[attr-defined]
     peaks = {}
-    for name in ("mpc_robust_speed_limited", "mpc_robust"):
+    for name in ("mpc_robust", "mpc_paper"):
         pol = make_policy(name, env)
         obs, _ = env.reset(seed=2)
         pol.reset()
         peak = np.zeros(3)
         for _ in range(env.unwrapped.config.max_episode_steps):  # type: ignore[attr-defined]
+            x = env.unwrapped.state  # type: ignore[attr-defined]
             obs, _, term, trunc, info = env.step(pol.predict(obs)[0])
-            peak = np.maximum(peak, np.abs(env.unwrapped.state[3:]) / qd_max)  # type: ignore[attr-defined]
+            demand = np.abs(x[3:] + info["applied_action"] * DT)
+            peak = np.maximum(peak, np.maximum(np.abs(env.unwrapped.state[3:]), demand) / qd_max)  # type: ignore[attr-defined]
             if term or trunc:
                 break
         assert info["is_success"], name
         peaks[name] = peak
-    assert np.all(peaks["mpc_robust_speed_limited"] <= 1.0 - ROBUST_SPEED_MARGIN + 0.01)
-    assert peaks["mpc_robust"].max() > 1.0  # the unlimited plan deploys the boom beyond its no-load speed
-    robust = make_policy("mpc_robust_speed_limited", env)
+    assert np.all(peaks["mpc_robust"] <= 1.0)
+    assert peaks["mpc_paper"].max() > 1.0  # the unlimited plan deploys the boom beyond its no-load speed
+    robust = make_policy("mpc_robust", env)
     assert isinstance(robust, EstimatingPolicy) and robust.inner.planner.config.speed_limits
     planned = np.asarray(robust.inner.planner.config.params.qd_max)
     np.testing.assert_allclose(planned, (1.0 - ROBUST_SPEED_MARGIN) * qd_max, rtol=1e-15)
@@ -241,10 +242,8 @@ def test_mpc_robust_speed_limited_keeps_the_true_speeds_within_the_backed_off_li
 
 def test_registry_entries_and_bad_wrapper_inputs() -> None:
     env = gym.make("ReachBoom-v0", gravity="mars")
-    robust, kf_only = make_policy("mpc_robust", env), make_policy("mpc_kf", env)
-    assert isinstance(robust, EstimatingPolicy) and robust.compensate
-    assert isinstance(kf_only, EstimatingPolicy) and not kf_only.compensate
-    assert isinstance(robust.inner, MPCPolicy)
+    robust = make_policy("mpc_robust", env)
+    assert isinstance(robust, EstimatingPolicy) and isinstance(robust.inner, MPCPolicy)
     with pytest.raises(ValueError, match="accel"):
         EstimatingPolicy.from_env(gym.make("ReachBoomTorque-v0"), PDPolicy.from_env(env))
     with pytest.raises(ValueError, match="predict"):
@@ -255,6 +254,8 @@ def test_registry_entries_and_bad_wrapper_inputs() -> None:
         EstimatingPolicy.for_accel(PDPolicy.from_env(env), DT, U_MAX, q_range=([0, 0, 1], [0, 0, 0]))
     with pytest.raises(ValueError, match="filter_factory"):
         EstimatingPolicy(PDPolicy.from_env(env), lambda: object(), U_MAX)
+    with pytest.raises(ValueError, match="speed_demand_max"):
+        EstimatingPolicy.for_accel(PDPolicy.from_env(env), DT, U_MAX, speed_demand_max=[1.0, 0.0, 1.0])
 
 
 # ----------------------------------------------------------------------- delay bank and speed caps

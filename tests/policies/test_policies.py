@@ -95,26 +95,34 @@ def test_open_loop_plays_the_plan_on_the_paper_task() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("speed_limits", [False, True])
-def test_mpc_reaches_random_goals_within_limits(speed_limits: bool) -> None:
+@pytest.mark.parametrize("preset", ["safe", "paper"])
+def test_mpc_reaches_random_goals_within_limits(preset: str) -> None:
     env = _env()
-    pol = MPCPolicy.from_env(env, speed_limits=speed_limits)
+    pol = MPCPolicy.from_env(env, preset=preset)
+    assert pol.planner.config.speed_limits == (preset == "safe")
     u_max = np.asarray(env.unwrapped.config.u_max)
+    qd_max = np.asarray(env.unwrapped.config.params.qd_max)
+    fast = 0
     for ep in random_suite(N_GOALS, seed=100):
         rec = run_episode(env, pol, ep, keep_trajectory=True)
         assert rec.success, (ep, rec.final_error)
         assert rec.limit_violations == 0
         assert np.all(np.abs(rec.requested) <= u_max)
         assert all(i["fallback"] is None for i in rec.policy_info)
-        if speed_limits:
-            assert rec.constraint_violations == 0  # range, actuator and joint-speed limits all held
+        demand = np.abs(rec.states[:-1, 3:] + rec.applied * 0.1) / qd_max
+        if preset == "safe":  # range, actuator, joint-speed limits and speed demand all held
+            assert rec.constraint_violations == 0 and np.max(demand) <= 1.0 + 1e-6
+        else:
+            fast += rec.constraint_violations > 0
         assert rec.policy_info[0]["cold"] and not rec.policy_info[1]["cold"]
+    if preset == "paper":  # the paper's problem asks the boom for more than its deployer can
+        assert fast >= 1
 
 
 def test_mpc_falls_back_and_says_so() -> None:
     # RTI subproblems without virtual control and with speed limits: start beyond the boom's speed
     # limit 1 cm before full extension, where no input can keep it in range -> infeasible every step
-    planner = SCPPlanner(ScpConfig(N=20, speed_limits=True))
+    planner = SCPPlanner(ScpConfig(N=20))  # speed limits on by default
     pol = MPCPolicy(planner)
     xg = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     ok = pol.act(np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), xg)
@@ -124,7 +132,7 @@ def test_mpc_falls_back_and_says_so() -> None:
     u = pol.act(bad, xg)
     assert pol.last_info["status"] == "infeasible" and pol.last_info["fallback"] == "shifted_plan"
     np.testing.assert_allclose(u, 0.0, atol=1e-6)  # the previous plan's next input
-    fresh = MPCPolicy(SCPPlanner(ScpConfig(N=20, speed_limits=True)))
+    fresh = MPCPolicy(SCPPlanner(ScpConfig(N=20)))
     u = fresh.act(bad, xg)
     assert fresh.last_info["fallback"] == "brake"
     np.testing.assert_allclose(u, [0.0, 0.0, -0.5])  # -K_b qd, clipped at the boom's limit
@@ -197,36 +205,36 @@ def test_batched_mpc_keeps_one_memory_per_env() -> None:
     np.testing.assert_allclose(a[1], single, atol=1e-7)
 
 
-def test_offset_free_mpc_removes_the_friction_offset() -> None:
-    """Coulomb friction of 10 % of the limits stalls plain MPC short of the goal; the disturbance
-    estimate (integral action) gets there, within the actuator limits."""
-    from reachboom_gym.perturbations.registry import make_env
-
-    results = {}
-    for name in ("mpc", "mpc_offset_free"):
-        env = make_env("friction", 0.1, seed=0, gravity="mars")
-        pol = make_policy(name, env)
-        obs, info = env.reset(seed=1)
-        clipped = 0
-        for _ in range(200):
-            a, _ = pol.predict(obs)
-            obs, _, term, trunc, info = env.step(a)
-            clipped += info["clipped"]
-            if term or trunc:
-                break
-        results[name] = (info["is_success"], info["distance"], clipped)
-    assert not results["mpc"][0] and results["mpc"][1] > 0.03
-    assert results["mpc_offset_free"][0] and results["mpc_offset_free"][2] == 0
+def test_mpc_projects_a_start_beyond_the_stops_and_falls_back_instead_of_raising() -> None:
+    """A measurement beyond a joint stop (a noisy reading: the joint cannot be there) is projected into
+    the range; on the torque model a start far outside once raised "initial guess must be finite"."""
+    env = _env()
+    pol = MPCPolicy.from_env(env, horizon_s=3.0)
+    xg = np.array([0.3, 0.3, 1.0, 0.0, 0.0, 0.0])
+    u = pol.act(np.array([0.0, 0.2, 0.04, 0.0, 0.0, -0.1]), xg)
+    assert pol.last_info["projected"] and pol.last_info["fallback"] is None
+    assert np.all(np.abs(u) <= np.asarray(env.unwrapped.config.u_max))
+    torque = gym.make("ReachBoomTorque-v0", gravity="earth")
+    for x in ([0.16, -2.3, 2.12, 0.0, 0.0, 0.0], [0.93, -1.44, 3.2, 0.0, 0.0, 0.0]):
+        tp = MPCPolicy.from_env(torque, horizon_s=3.0)
+        u = tp.act(np.array(x), xg)  # no ValueError: a plan from the projected state, or the brake
+        assert tp.last_info["projected"] and np.all(np.isfinite(u))
+        assert np.all(np.abs(u) <= np.asarray(torque.unwrapped.config.u_max))
+    with pytest.raises(ValueError, match="outside the joint range"):
+        pol.planner.plan(np.array([0.0, 0.2, 0.04, 0.0, 0.0, 0.0]), xg)
 
 
-def test_offset_free_mpc_is_plain_mpc_without_disturbance() -> None:
-    env = gym.make("ReachBoom-v0")
-    plain, free = MPCPolicy.from_env(env), MPCPolicy.from_env(env, disturbance_gain=0.3)
-    obs, _ = env.reset(seed=3)
-    for _ in range(30):
-        a, _ = plain.predict(obs)
-        b, _ = free.predict(obs)
-        np.testing.assert_allclose(a, b, atol=1e-6)
-        obs, *_ = env.step(a)
-    with pytest.raises(ValueError, match="disturbance_gain"):
-        MPCPolicy.from_env(env, disturbance_gain=1.5)
+def test_mpc_and_planner_print_nothing(capfd: pytest.CaptureFixture[str]) -> None:
+    """No solver output on stdout or stderr: feasible, infeasible and torque plans, and MPC steps."""
+    xg = np.array([0.3, 0.3, 1.0, 0.0, 0.0, 0.0])
+    SCPPlanner(ScpConfig(N=20)).plan(np.zeros(6) + [0, 0, 0.05, 0, 0, 0], xg)
+    SCPPlanner(ScpConfig(N=20)).plan(np.array([0.0, 0.0, 1.99, 0.0, 0.0, 0.6]), xg)  # infeasible
+    SCPPlanner(ScpConfig(N=20, solver="osqp")).plan(np.array([0.0, 0.0, 1.99, 0.0, 0.0, 0.6]), xg)
+    torque = gym.make("ReachBoomTorque-v0", gravity="earth")
+    pol = MPCPolicy.from_env(torque, horizon_s=3.0)
+    obs, _ = torque.reset(seed=0)
+    for _ in range(3):
+        obs, *_ = torque.step(pol.predict(obs)[0])
+    MPCPolicy.from_env(torque, horizon_s=3.0).act(np.array([0.16, -2.3, 2.12, 0.0, 0.0, 0.0]), xg)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""

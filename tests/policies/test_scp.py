@@ -1,4 +1,5 @@
-"""SCPPlanner: the paper's accel problem against an independent convex QP, limits, statuses, hooks."""
+"""SCPPlanner: the paper's accel problem (``ScpConfig.paper``) against an independent convex QP, limits,
+statuses, hooks."""
 
 from __future__ import annotations
 
@@ -43,7 +44,7 @@ def independent_accel_optimum(u_max: tuple[float, float, float], n: int = 100, d
 @pytest.mark.parametrize("solver", ["piqp", "osqp", "cvxpy"])
 def test_paper_task_moderate_matches_single_qp(solver: str) -> None:
     u_max = ACTUATOR_LIMIT_PRESETS["moderate"]
-    res = SCPPlanner(ScpConfig(u_max=u_max, solver=solver)).plan(X0, XG)
+    res = SCPPlanner(ScpConfig.paper(u_max=u_max, solver=solver)).plan(X0, XG)
     assert res.status == "converged", res.message
     ref = independent_accel_optimum(u_max)
     assert abs(res.cost - ref) / ref < 1e-4
@@ -60,42 +61,42 @@ def test_paper_task_moderate_matches_single_qp(solver: str) -> None:
 @pytest.mark.parametrize("level", ["strict", "lenient"])
 def test_other_limit_levels_match_single_qp(level: str) -> None:
     u_max = ACTUATOR_LIMIT_PRESETS[level]
-    res = SCPPlanner(ScpConfig(u_max=u_max)).plan(X0, XG)
+    res = SCPPlanner(ScpConfig.paper(u_max=u_max)).plan(X0, XG)
     assert res.status == "converged"
     assert abs(res.cost - independent_accel_optimum(u_max)) / res.cost < 1e-4
     assert np.all(np.abs(res.inputs) <= np.array(u_max) + 1e-6)
 
 
 def test_adaptive_trust_region_reaches_the_same_optimum() -> None:
-    base = SCPPlanner(ScpConfig()).plan(X0, XG)
+    base = SCPPlanner(ScpConfig.paper()).plan(X0, XG)
     assert base.status == "converged"
     assert "exact" in base.message  # the linear problem stops once the trust region is inactive (KKT)
-    other = SCPPlanner(ScpConfig(trust_region="adaptive")).plan(X0, XG)
+    other = SCPPlanner(ScpConfig.paper(trust_region="adaptive")).plan(X0, XG)
     assert other.status == "converged"
     assert abs(other.cost - base.cost) / base.cost < 1e-5
     # the paper's radius-1 box really bounds each step
-    fixed = SCPPlanner(ScpConfig(max_iterations=1)).plan(X0, XG)
+    fixed = SCPPlanner(ScpConfig.paper(max_iterations=1)).plan(X0, XG)
     # (centre clipped into the limits backed off by LIMIT_MARGIN: d3 = 0.05 m + 1e-6 * 0.975 m)
     assert np.max(np.abs(fixed.states - X0)) <= 1.0 + 1e-6
     # OSQP (ADMM, eps-accurate) keeps the paper's rule: one more iteration to the same optimum
-    osqp = SCPPlanner(ScpConfig(solver="osqp")).plan(X0, XG)
+    osqp = SCPPlanner(ScpConfig.paper(solver="osqp")).plan(X0, XG)
     assert osqp.iterations == base.iterations + 1 and abs(osqp.cost - base.cost) / base.cost < 1e-5
 
 
 def test_osqp_plans_repeat_exactly() -> None:
-    cfg = ScpConfig(solver="osqp", solver_eps=1e-6)
+    cfg = ScpConfig.paper(solver="osqp", solver_eps=1e-6)
     a = SCPPlanner(cfg).plan(X0, XG)
     b = SCPPlanner(cfg).plan(X0, XG)
     np.testing.assert_array_equal(a.inputs, b.inputs)
 
 
 def test_speed_limits_bind() -> None:
-    params = BoomParams(qd_max=(1.0, 1.0, 0.1))
-    free = SCPPlanner(ScpConfig(params=params, speed_limits=False)).plan(X0, XG)
-    limited = SCPPlanner(ScpConfig(params=params, speed_limits=True)).plan(X0, XG)
-    assert np.max(np.abs(free.states[:, 5])) > 0.1
-    assert limited.status == "converged"
-    assert np.max(np.abs(limited.states[:, 5])) <= 0.1 + 1e-6
+    params = BoomParams(qd_max=(1.0, 1.0, 0.25))
+    free = SCPPlanner(ScpConfig.paper(params=params, speed_limits=False)).plan(X0, XG)
+    limited = SCPPlanner(ScpConfig.paper(params=params, speed_limits=True)).plan(X0, XG)
+    assert np.max(np.abs(free.states[:, 5])) > 0.25
+    assert limited.status == "converged" and "qd_max" in limited.binding
+    assert np.max(np.abs(limited.states[:, 5])) <= 0.25 + 1e-6
     assert limited.constraint_max["qd_max"] <= 1e-6
     assert limited.cost > free.cost
 
@@ -117,29 +118,31 @@ class MaxHeight:
 def test_nonlinear_stage_constraint_binds_and_changes_the_plan() -> None:
     con = MaxHeight(1.2)
     assert isinstance(con, StageConstraint)
-    free = SCPPlanner(ScpConfig()).plan(X0, XG)
+    free = SCPPlanner(ScpConfig.paper()).plan(X0, XG)
     assert np.max(forward_kinematics(free.states[:, :3])[:, 2]) > 1.2
-    res = SCPPlanner(ScpConfig(constraints=(con,))).plan(X0, XG)
-    assert res.status == "converged", res.message
+    res = SCPPlanner(ScpConfig.paper(constraints=(con,))).plan(X0, XG)
+    # the goal (z = 1.5 m) is above the ceiling: the plan settles under it and says so
+    assert res.status == "goal_not_reached", res.message
+    assert "max_height" in res.binding and res.final_error > 0.2
     assert res.constraint_max["max_height"] <= 1e-5
     assert np.max(forward_kinematics(res.states[:, :3])[:, 2]) <= 1.2 + 1e-5
     assert res.cost > free.cost
     # the same constraint through the cvxpy reference gives the same plan
-    ref = SCPPlanner(ScpConfig(constraints=(con,), solver="cvxpy")).plan(X0, XG)
-    assert abs(ref.cost - res.cost) / res.cost < 1e-4
+    ref = SCPPlanner(ScpConfig.paper(constraints=(con,), solver="cvxpy")).plan(X0, XG)
+    assert ref.status == res.status and abs(ref.cost - res.cost) / res.cost < 1e-4
 
 
 def test_infeasible_subproblem_is_reported() -> None:
     # boom 1 cm short of full extension, deploying at 0.6 m/s with 0.5 m/s^2: it cannot stop in range
     x0 = np.array([0.0, 0.0, 1.99, 0.0, 0.0, 0.6])
-    res = SCPPlanner(ScpConfig(speed_limits=False)).plan(x0, XG)  # accel: no virtual control
+    res = SCPPlanner(ScpConfig.paper(speed_limits=False)).plan(x0, XG)  # accel: no virtual control
     assert res.status == "infeasible"
     assert not res.success and res.costs == []
     assert "infeasible" in res.message
     # with virtual control every subproblem is feasible, but the plan is honestly not converged
-    soft = SCPPlanner(ScpConfig(speed_limits=False, virtual_control_weight=10.0, max_iterations=10)).plan(
-        x0, XG
-    )
+    soft = SCPPlanner(
+        ScpConfig.paper(speed_limits=False, virtual_control_weight=10.0, max_iterations=10)
+    ).plan(x0, XG)
     assert soft.status == "max_iterations"
     assert soft.virtual_control_norm > 1e-3
 
@@ -149,18 +152,19 @@ def test_feasible_guess_keeps_the_first_subproblem_feasible() -> None:
     # beyond what 0.075 rad/s^2 can reach: the radius-1 box around it held no feasible plan); the
     # zero-input rollout guess is dynamically feasible, so the first subproblem always is
     x0, xg = np.array([1.0, 0.0, 1.0, 0, 0, 0]), np.array([-1.0, 0.0, 1.0, 0, 0, 0])
-    planner = SCPPlanner(ScpConfig(N=40))
+    planner = SCPPlanner(ScpConfig.paper(N=40))
     xs, us = planner.initial_guess(x0, xg)
     assert np.all(us == 0) and np.max(np.abs(planner.dynamics_defect(xs, us))) == 0
     ok = planner.plan(x0, xg)
-    assert ok.status == "converged" and ok.constraint_max["u_max"] <= 0
+    # 0.075 rad/s^2 cannot swing 2 rad in 4 s: the plan settles within the limits, honestly short
+    assert ok.status == "goal_not_reached" and ok.constraint_max["u_max"] <= 0 and "u_max" in ok.binding
 
 
 def test_failed_solver_is_reported() -> None:
     # one interior-point iteration cannot solve the QP: the solver reports it, the plan says failed
     from policies.scp.subproblem import QPBackend
 
-    planner = SCPPlanner(ScpConfig())
+    planner = SCPPlanner(ScpConfig.paper())
     planner._backends[0] = QPBackend(planner.problem, 0, blocks=False)
     planner._backends[0].qp.max_iter = 1
     res = planner.plan(X0, XG)
@@ -206,7 +210,7 @@ def test_bad_config_raises(kwargs: dict) -> None:
 
 
 def test_bad_plan_inputs_raise() -> None:
-    planner = SCPPlanner(ScpConfig(N=10))
+    planner = SCPPlanner(ScpConfig.paper(N=10))
     with pytest.raises(ValueError, match="x0"):
         planner.plan(np.zeros(5), XG)
     with pytest.raises(ValueError, match="x_goal"):
@@ -214,9 +218,9 @@ def test_bad_plan_inputs_raise() -> None:
     with pytest.raises(ValueError, match="initial guess"):
         planner.plan(X0, XG, initial=(np.zeros((10, 6)), np.zeros((10, 3))))
     with pytest.raises(ValueError, match="unknown ScpConfig"):
-        SCPPlanner(ScpConfig(), horizon=3)
+        SCPPlanner(ScpConfig.paper(), horizon=3)
     with pytest.raises(ValueError, match="unknown ScpConfig"):  # a deleted option
-        SCPPlanner(ScpConfig(), polish=True)
+        SCPPlanner(ScpConfig.paper(), polish=True)
     with pytest.raises(ValueError, match="max_iterations"):
         planner.plan(X0, XG, max_iterations=0)
     with pytest.raises(ValueError, match="trust_radius"):
@@ -224,9 +228,9 @@ def test_bad_plan_inputs_raise() -> None:
 
 
 def test_arrival_step_moves_the_terminal_weight_forward() -> None:
-    free = SCPPlanner(ScpConfig()).plan(X0, XG)
-    early = SCPPlanner(ScpConfig()).plan(X0, XG, arrival_step=70)
-    ref = SCPPlanner(ScpConfig(solver="cvxpy")).plan(X0, XG, arrival_step=70)
+    free = SCPPlanner(ScpConfig.paper()).plan(X0, XG)
+    early = SCPPlanner(ScpConfig.paper()).plan(X0, XG, arrival_step=70)
+    ref = SCPPlanner(ScpConfig.paper(solver="cvxpy")).plan(X0, XG, arrival_step=70)
     assert early.status == ref.status == "converged"
     assert abs(early.cost - ref.cost) / ref.cost < 1e-6  # same weighted problem in the reference
     err_free = np.max(np.abs(free.states[70:] - XG))

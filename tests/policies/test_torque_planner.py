@@ -33,7 +33,7 @@ def test_reference_accel_matches_the_scp_qp_optimum() -> None:
     x0, xg = paper_task(MARS)
     u_max = (0.075, 0.075, 0.5)
     ref = solve_reference(x0, xg, MARS, "accel", u_max=u_max)
-    scp = SCPPlanner(ScpConfig(dynamics="accel", params=MARS, u_max=u_max)).plan(x0, xg)
+    scp = SCPPlanner(ScpConfig.paper(dynamics="accel", params=MARS, u_max=u_max)).plan(x0, xg)
     assert ref.success and scp.success
     assert ref.cost == pytest.approx(scp.cost, rel=1e-5)
 
@@ -102,7 +102,9 @@ def test_joint_range_binds_and_changes_the_plan() -> None:
     short = MARS.replace(q_max=(np.pi, np.pi / 2, 1.5))
     free = make_planner(MARS).plan(x0, xg)
     held = make_planner(short, constraints=(BendingMomentConstraint(short),)).plan(x0, xg)
-    assert free.success and held.success
+    # the goal is beyond the shorter range: the plan settles at its end and says so
+    assert free.success and held.status == "goal_not_reached", held.message
+    assert "q_range" in held.binding and "outside the joint range" in held.message
     assert np.max(free.states[:, 2]) > 1.6
     assert np.max(held.states[:, 2]) <= 1.5 + 1e-6
     assert held.constraint_max["q_range"] > -1e-4
@@ -202,13 +204,14 @@ def test_tail_aids_keep_the_paper_task_optimum_and_cost_it_no_qp() -> None:
 def test_model_defaults_and_where_the_tail_aids_act() -> None:
     torque = ScpConfig(dynamics="lagrangian", params=EARTH, u_max=EARTH.torque_max)
     assert model_defaults(torque) == {
-        "speed_limits": True, "trust_region": "adaptive", "virtual_control_weight": 1e3,
+        "trust_region": "adaptive", "virtual_control_weight": 1e3,
         "feedback_rollout": True, "tail_aids": True, "solver_eps": 1e-9,
     }  # fmt: skip
     shooting = model_defaults(ScpConfig(dynamics="lagrangian", feedback_rollout=False))
     assert shooting["virtual_control_weight"] == 10.0 and shooting["feedback_rollout"] is False
     accel = ScpConfig().resolved()
-    assert accel.trust_region == "fixed" and not accel.virtual_control and not accel.speed_limits
+    assert accel.trust_region == "fixed" and not accel.virtual_control and accel.speed_limits
+    assert torque.speed_limits and not ScpConfig.paper().speed_limits
     assert not accel.tail_aids and accel.resolved() == accel
     assert SCPPlanner(torque)._aids and not SCPPlanner(torque, tail_aids=False)._aids
     # the aids need the adaptive single-shooting loop
