@@ -109,10 +109,11 @@ def run_demo(config: DemoConfig = DemoConfig(), progress: bool = True) -> DemoRe
         fh.write(
             f"\nSCP plan: {res.status} in {res.iterations} iterations, J = {res.cost:.6g}, "
             f"{res.solve_time * 1e3:.1f} ms ({plan['solver']}).\n\n"
-            "Constraint-violation steps count every step beyond a limit of the env (actuators, joint range, "
-            "joint speeds). The paper's problem has no joint-speed limits, so SCP and SCP-MPC here exceed "
-            "the boom's 0.17 m/s deploy rate for a few seconds; the `mpc_speed_limited` policy of "
-            "`scripts/evaluate.py` enforces it. PD runs unclipped, as in the paper.\n"
+            "Constraint-violation steps count every step beyond a limit of the env on the true state "
+            "(actuators, joint range and stops, joint speeds, and commands asking a joint for more than its "
+            "speed limit). SCP and SCP-MPC plan with the joint-speed limits (the safe default); the paper's "
+            "problem has none and deploys the boom at ~0.41 m/s, 2.4x its 0.17 m/s deploy rate "
+            "(`scp_paper` and `mpc_paper` in `scripts/evaluate.py`). PD runs unclipped, as in the paper.\n"
         )
     if config.plots:
         recs = report.episodes

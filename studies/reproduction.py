@@ -144,10 +144,11 @@ class PaperSettings:
         return self.N * self.dt
 
     def scp_config(self, level: str, solver: str | None = None) -> ScpConfig:
-        """The planner's settings for one limit level (accel model, fixed trust region of the paper)."""
+        """The planner's settings for one limit level (the paper's problem, ``ScpConfig.paper``: accel
+        model, no joint-speed limits, fixed trust region)."""
         if level not in ACTUATOR_LIMIT_PRESETS:
             raise ValueError(f"unknown limit level {level!r}; accepted: {list(LEVELS)}")
-        return ScpConfig(
+        return ScpConfig.paper(
             dynamics="accel",
             u_max=ACTUATOR_LIMIT_PRESETS[level],
             P=self.P,

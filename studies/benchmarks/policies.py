@@ -65,7 +65,7 @@ def _plan_rows(budget: str) -> list[Row]:
         ("cvxpy", max(3, rep // 40), None),
         ("cvxpy_rebuild", 3 if budget == "small" else 10, None),
     ):
-        planner = SCPPlanner(ScpConfig(u_max=u_max, solver=solver))
+        planner = SCPPlanner(ScpConfig.paper(u_max=u_max, solver=solver))  # the paper's problem
         res = planner.plan(x0, xg)
         t = median(time_call(partial(planner.plan, x0, xg), reps, warmup=1))
         times[solver] = t
@@ -98,7 +98,7 @@ def _plan_rows(budget: str) -> list[Row]:
             "x",
         )
     )
-    gap = abs(SCPPlanner(ScpConfig(u_max=u_max)).plan(x0, xg).cost - ref) / ref
+    gap = abs(SCPPlanner(ScpConfig.paper(u_max=u_max)).plan(x0, xg).cost - ref) / ref
     rows.append(
         row(SUITE, "SCP plan: relative cost gap, PIQP vs one Clarabel QP", gap, "1", "< 1e-4", gap < 1e-4)
     )
