@@ -138,8 +138,8 @@ class ScpConfig:
                 not isinstance(v, bool) and int(v) == v and v >= 1,
                 f"{name} must be an integer >= 1, got {v!r}",
             )
-        positive = ("dt", "trust_radius", "cost_tol", "virtual_control_tol", "goal_tolerance")
-        positive += ("speed_tolerance",)
+        positive: tuple[str, ...] = ("dt", "trust_radius", "cost_tol", "virtual_control_tol")
+        positive += ("goal_tolerance", "speed_tolerance")
         for name in positive:
             v = getattr(self, name)
             _check(bool(np.isfinite(v) and v > 0), f"{name} must be finite and > 0, got {v!r}")

@@ -8,6 +8,7 @@ trust region; check stopping. Everything one call changes lives in a :class:`Pla
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -30,7 +31,7 @@ from policies.scp.subproblem import (
     model_value,
     slack_weights,
 )
-from reachboom_gym.model import forward_kinematics, jacobian
+from reachboom_gym.envs.reach_boom import ee_speed, fk_floats
 
 
 @dataclass
@@ -63,6 +64,19 @@ class PlanState:
     status: str = "max_iterations"
     message: str = ""
     gains: FloatArray | None = None  # TV-LQR gains (N, 3, 6) of the iterate's closed-loop rollout
+    assessed: _Assessment | None = None  # the final iterate's limits and distance (computed once)
+
+
+@dataclass(frozen=True)
+class _Assessment:
+    """Limits and goal distance of a plan: ``constraint_values``, the limits it exceeds and those it
+    rides (:meth:`SCPPlanner._binding`), the end-effector distance from the goal (m) and speed (m/s)."""
+
+    values: dict[str, float]
+    beyond: tuple[str, ...]
+    riding: tuple[str, ...]
+    error: float
+    speed: float
 
 
 @dataclass
@@ -519,9 +533,8 @@ class SCPPlanner:
         ``infeasible`` (beyond a limit) or ``goal_not_reached`` (short of it), the message saying how far
         and which limit binds."""
         c = self.config
-        values = self.constraint_values(st.xs, st.us)
-        beyond, riding = self._binding(st.xs, st.us, values)
-        err, speed = _end_error(st.xs, st.x_goal)
+        a = self._assess(st)
+        values, beyond, riding, err, speed = a.values, a.beyond, a.riding, a.error, a.speed
         if beyond:
             st.status = "infeasible"
             worst = ", ".join(f"{n} by {values[n]:.3g}" for n in beyond)
@@ -541,6 +554,14 @@ class SCPPlanner:
         bad = [f"q[{j}] = {x_goal[j]:.4g} outside [{lo[j]:.4g}, {hi[j]:.4g}]"
                for j in range(3) if not lo[j] <= x_goal[j] <= hi[j]]  # fmt: skip
         return f"; the goal is outside the joint range: {', '.join(bad)}" if bad else ""
+
+    def _assess(self, st: PlanState) -> _Assessment:
+        """The iterate's :class:`_Assessment`, cached in ``st`` (the iterate no longer changes)."""
+        if st.assessed is None:
+            values = self.constraint_values(st.xs, st.us)
+            beyond, riding = self._binding(st.xs, st.us, values)
+            st.assessed = _Assessment(values, beyond, riding, *_end_error(st.xs, st.x_goal))
+        return st.assessed
 
     def _binding(
         self, xs: FloatArray, us: FloatArray, values: dict[str, float]
@@ -573,15 +594,13 @@ class SCPPlanner:
         if not st.message:
             st.message = f"stopped after {st.cap} iterations"
         defect = float(np.max(np.abs(self.dynamics_defect(st.xs, st.us))))
-        values = self.constraint_values(st.xs, st.us)
-        beyond, riding = self._binding(st.xs, st.us, values)
-        err, speed = _end_error(st.xs, st.x_goal)
+        a = self._assess(st)
         return ScpResult(
             status=st.status, states=st.xs, inputs=st.us, costs=st.costs, iterations=st.iteration,
-            solve_time=time.perf_counter() - t_start, constraint_max=values,
+            solve_time=time.perf_counter() - t_start, constraint_max=a.values,
             virtual_control_norm=st.vnorm, dynamics_defect=defect, trust_radii=st.radii,
-            next_trust_radius=st.radius, qp_times=st.qp_times, message=st.message, final_error=err,
-            final_speed=speed, binding=beyond or riding, gains=st.gains,
+            next_trust_radius=st.radius, qp_times=st.qp_times, message=st.message, final_error=a.error,
+            final_speed=a.speed, binding=a.beyond or a.riding, gains=st.gains,
         )  # fmt: skip
 
     @staticmethod
@@ -615,11 +634,13 @@ def _check_range(x0: FloatArray, problem: Problem) -> FloatArray:
 
 def _end_error(xs: FloatArray, x_goal: FloatArray) -> tuple[float, float]:
     """End-effector distance (m) of the final state of xs (N+1, 6) from x_goal (6,), and its speed (m/s)."""
-    q, qd = xs[-1, :3], xs[-1, 3:]
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+    t1, t2, d3, v1, v2, v3 = (float(v) for v in xs[-1])
+    if not all(math.isfinite(v) for v in (t1, t2, d3, v1, v2, v3)):
         return float("inf"), float("inf")
-    err = float(np.linalg.norm(forward_kinematics(q) - forward_kinematics(x_goal[:3])))
-    return err, float(np.linalg.norm(jacobian(q) @ qd))
+    px, py, pz, c1, s1, c2, s2 = fk_floats(t1, t2, d3)
+    gx, gy, gz = fk_floats(float(x_goal[0]), float(x_goal[1]), float(x_goal[2]))[:3]
+    err = math.sqrt((px - gx) ** 2 + (py - gy) ** 2 + (pz - gz) ** 2)
+    return err, ee_speed(d3, v1, v2, v3, c1, s1, c2, s2)
 
 
 def _check_guess(initial: tuple[ArrayLike, ArrayLike], n: int) -> tuple[FloatArray, FloatArray]:
