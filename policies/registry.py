@@ -27,8 +27,11 @@ ROBUST_DELAYS = (0, 1, 2, 3)
 
 #: Relative back-off of the joint-speed limits of ``mpc_robust``: its MPC plans to (1 - margin) qd_max
 #: and the wrapper keeps each command's speed demand |q̇_hat + u dt| there, so the estimate's error on
-#: a perturbed plant (noise, delay, quantization) stays within the true limit.
-ROBUST_SPEED_MARGIN = 0.1
+#: a perturbed plant (noise, hysteresis, friction compensation) stays within the true limit. Measured
+#: on envelope cells (reset seeds 0-9, Mars, ideal plant): at 0.1 sensor noise 0.003 (30 steps beyond
+#: a speed limit), hysteresis 0.5 and 1.0 (9, 19) violate and friction 0.5 reaches 8/10; at 0.2 those
+#: are clean and 10/10 but hysteresis 1.0 (9 steps); at 0.3 that too is clean.
+ROBUST_SPEED_MARGIN = 0.2
 
 
 def _robust(env: Any, **kw: Any) -> EstimatingPolicy:

@@ -208,8 +208,9 @@ def test_estimate_is_projected_into_the_joint_range() -> None:
 
 
 def test_mpc_robust_keeps_the_true_speeds_and_demands_within_the_backed_off_limits() -> None:
-    """mpc_robust plans to 0.9 qd_max and clips each command's speed demand there: on a delayed plant
-    the true speeds and what the commands ask stay within the limits; the paper's MPC does not."""
+    """mpc_robust plans to (1 - ROBUST_SPEED_MARGIN) qd_max and clips each speed demand there: on a
+    delayed plant the true speeds and what the commands ask stay within the limits; the paper's MPC
+    does not."""
     from policies.registry import ROBUST_SPEED_MARGIN
     from reachboom_gym.perturbations import make_env
 

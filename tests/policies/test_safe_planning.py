@@ -131,5 +131,5 @@ def test_registry_keeps_one_safe_and_one_robust_mpc() -> None:
     env = gym.make("ReachBoom-v0")
     robust = make_policy("mpc_robust", env)
     qd_max = np.asarray(env.unwrapped.config.params.qd_max)
-    np.testing.assert_allclose(robust.inner.planner.config.params.qd_max, 0.9 * qd_max)
-    np.testing.assert_allclose(robust.speed_demand_max, 0.9 * qd_max)
+    np.testing.assert_allclose(robust.inner.planner.config.params.qd_max, 0.8 * qd_max)
+    np.testing.assert_allclose(robust.speed_demand_max, 0.8 * qd_max)
