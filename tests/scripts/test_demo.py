@@ -15,7 +15,8 @@ import demo  # noqa: E402
 def test_demo_smoke(tmp_path: Path, capsys: object) -> None:
     assert demo.main(["--duration", "3", "--horizon", "4", "--out-dir", str(tmp_path), "--no-progress"]) == 0
     out = capsys.readouterr().out  # type: ignore[attr-defined]
-    assert "SCP plan: converged" in out and "SCP-MPC" in out and "PD" in out
+    # a 4 s horizon is too short for the paper task within the speed limits: the plan says so
+    assert "SCP plan: goal_not_reached" in out and "SCP-MPC" in out and "PD" in out
     for name in ("demo_paths_3d.png", "demo_joints.png", "demo_efforts.png"):
         f = tmp_path / name
         assert f.stat().st_size > 10_000 and f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

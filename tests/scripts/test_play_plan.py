@@ -34,11 +34,12 @@ def test_play_plan_smoke(tmp_path: Path) -> None:
         env={"MPLBACKEND": "Agg", **__import__("os").environ},
     )
     assert res.returncode == 0, res.stderr
-    assert "converged" in res.stdout
+    # 3 s is too short for the rock grasp within the deployer's 0.17 m/s: the plan says so, and plays
+    assert "goal_not_reached" in res.stdout
     plan = read_plan_csv(tmp_path / "rock_grasp_plan.csv")
     assert plan["t"].size == 31 and plan["q_2"][0] == pytest.approx(0.15, abs=1e-6)
     log = read_log(tmp_path / "play_plan.csv")
     assert log["t"].size == 32 * 2  # 32 steps x 2 cycles of the prototype's 20 Hz loop
-    # the boom follows the plan's direction (it extends), slower where the plan exceeds 0.17 m/s
+    # the boom follows the plan's direction (it extends)
     assert log["q_2"][-1] > 0.25
     assert (tmp_path / "play_plan.png").stat().st_size > 10_000
