@@ -57,11 +57,8 @@ from studies.sweep import run_sweep
 STUDY_POLICIES = (
     "scp",
     "mpc",
-    "mpc_speed_limited",
-    "mpc_offset_free",
-    "mpc_kf",
     "mpc_robust",
-    "mpc_robust_speed_limited",
+    "mpc_paper",
     "pd",
     "pd_saturated",
     "learned:distilled_mpc",
@@ -82,29 +79,22 @@ DEFAULT_POLICIES = study_policies()
 #: What each SCP-MPC variant of the study is, for the report (the variants are registered in
 #: :mod:`policies.registry`; the estimator is :mod:`policies.estimation`).
 MPC_NOTES: dict[str, str] = {
-    "mpc": "SCP-MPC (real-time iteration, 10 s receding horizon) on the measured state",
-    "mpc_speed_limited": "the same with the joint-speed limits as planner state bounds",
-    "mpc_offset_free": "the same with an input-disturbance estimate from the velocity innovation (gain 0.3), "
-    "subtracted from the command",
-    "mpc_kf": "SCP-MPC on the estimate of a Kalman filter (accel model with an input-disturbance state per "
-    "joint, no delay, no compensation)",
-    "mpc_robust": "SCP-MPC behind the filter bank of `policies.estimation.DelayBank`: one Kalman filter "
-    "(accel model + input disturbance w per joint, q'' = u + w) per candidate actuation delay of 0-3 "
-    "periods, each predicting with the command the plant received (u[k-d], the delayed-input model), "
-    "weighted by innovation likelihood (MMAE); the MPC plans from the most probable filter's state "
-    "propagated over that delay with the commands already sent (Smith predictor) and the estimated w is "
-    "subtracted from its command (offset-free). A joint whose measured rate stays flat while the model "
-    "expects it to accelerate is identified as speed-capped (the deployer's no-load speed): the filters "
-    "then predict with the capped input, so w does not wind up. It reads only observations and its own "
-    "commands: delay and cap are identified online, never read from the env",
-    "mpc_robust_speed_limited": "`mpc_robust`'s filter bank around the speed-limited MPC, which plans to 0.9 "
-    "of the joint-speed limits (`policies.registry.ROBUST_SPEED_MARGIN`), so a perturbed plant's tracking "
-    "error stays within the true limit: it trades time to goal for staying within the speed limits (the "
-    "safety table below; the study judges the boom's true length rate, which hysteresis can push past the "
-    "deployer's, and noisy rate readings make it brake or speed up on noise)",
+    "mpc": "the default SCP-MPC (real-time iteration, 10 s receding horizon) on the measured state, planning "
+    "within the joint-speed limits and ranges as well as the actuator limits",
+    "mpc_robust": "the default SCP-MPC planning to 0.8 of the joint-speed limits "
+    "(`policies.registry.ROBUST_SPEED_MARGIN`), behind the filter bank of `policies.estimation.DelayBank`: "
+    "one Kalman filter (accel model + input disturbance w per joint, q'' = u + w) per candidate actuation "
+    "delay of 0-3 periods, weighted by innovation likelihood (MMAE); the MPC plans from the most probable "
+    "filter's state propagated over that delay with the commands already sent (Smith predictor), the "
+    "estimated w is subtracted from its command (offset-free), a joint whose measured rate stays flat while "
+    "the model expects it to accelerate is identified as speed-capped, and each command's requested speed "
+    "|qd_hat + u dt| is clipped to 0.8 of the limit. Delay and caps are identified online from observations "
+    "and its own commands, never read from the env",
+    "mpc_paper": "the paper's problem (no joint-speed limits, `ScpConfig.paper`) run as SCP-MPC: the unsafe "
+    "reference that shows what the limits cost in time to goal",
 }
 #: The policies run on the breaking-point (stress) grid: the study's SCP-MPC variants.
-DEFAULT_STRESS_POLICIES = tuple(p for p in DEFAULT_POLICIES if p.startswith("mpc"))
+DEFAULT_STRESS_POLICIES = tuple(p for p in DEFAULT_POLICIES if p in ("mpc", "mpc_robust"))
 #: The env of the study (the accel model; gravity only matters to the torque-plant perturbations, and
 #: ReachBot is a Mars-cave robot: on Earth the XL430s cannot hold much of the goal region).
 DEFAULT_ENV_KWARGS: dict[str, Any] = {"gravity": "mars"}

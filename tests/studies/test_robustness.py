@@ -80,9 +80,9 @@ def test_policy_lists_follow_the_registry(monkeypatch: pytest.MonkeyPatch) -> No
     import policies.registry as registry
 
     assert study_policies() == DEFAULT_POLICIES
-    assert set(DEFAULT_STRESS_POLICIES) == {p for p in DEFAULT_POLICIES if p.startswith("mpc")}
-    monkeypatch.delitem(registry._REGISTRY, "mpc_kf", raising=False)
-    assert "mpc_kf" not in study_policies() and "learned:ppo" in study_policies()
+    assert DEFAULT_STRESS_POLICIES == ("mpc", "mpc_robust")
+    monkeypatch.delitem(registry._REGISTRY, "mpc_paper")
+    assert "mpc_paper" not in study_policies() and "learned:ppo" in study_policies()
 
 
 def test_combined_cells_are_checked() -> None:
