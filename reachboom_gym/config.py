@@ -85,6 +85,9 @@ class EnvConfig:
 
     Attributes:
         dynamics: dynamics model name of the plant and of the action (``accel``/``paper``/``lagrangian``).
+        plant: ``motor`` (default: joint speeds saturate at ``params.qd_saturation``, the joint ranges
+            are hard stops, contact never ends an episode) or ``ideal`` (the paper's §5 plant: no speed
+            cap, leaving the joint range ends the episode); see :mod:`reachboom_gym.model.plant`.
         params: boom parameters (gravity included).
         u_max: actuator limits (3,) in the action's units.
         dt: control period, s.
@@ -97,6 +100,7 @@ class EnvConfig:
     """
 
     dynamics: str = "accel"
+    plant: str = "motor"
     params: BoomParams = field(default_factory=BoomParams)
     u_max: tuple[float, float, float] = ACTUATOR_LIMIT_PRESETS["moderate"]
     dt: float = 0.1

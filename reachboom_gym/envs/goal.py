@@ -40,9 +40,10 @@ class ReachBoomGoalEnv(ReachBoomEnv):
     - ``sparse`` (default): -1 if |achieved - desired| > ``goal_tolerance`` else 0.
     - ``dense``: -|achieved - desired| (m).
 
-    Where ``info["out_of_range"]`` (a joint left its range, the episode ends) the reward is multiplied
-    by (1 + max_episode_steps), as in the base env. Success (``info["is_success"]``) additionally needs
-    the end effector slow, as in the base env.
+    Under ``plant="ideal"``, where ``info["out_of_range"]`` (a joint left its range, the episode ends)
+    the reward is multiplied by (1 + max_episode_steps), as in the base env; the default ``motor``
+    plant's stops hold the joints, so nothing ends an episode early and there is no such factor.
+    Success (``info["is_success"]``) additionally needs the end effector slow, as in the base env.
 
     ## Arguments
 
@@ -110,7 +111,7 @@ class ReachBoomGoalEnv(ReachBoomEnv):
             achieved_goal: end-effector positions (..., 3), m.
             desired_goal: goal positions (..., 3), m.
             info: the step's info dict, or an array/list of them matching the leading shape, or None
-                (no out-of-range penalty).
+                (no out-of-range penalty; the ``motor`` plant never applies one).
         """
         a = np.asarray(achieved_goal)
         b = np.asarray(desired_goal)
@@ -118,6 +119,8 @@ class ReachBoomGoalEnv(ReachBoomEnv):
             raise ValueError(f"goals must have shape (..., 3) in m, got {a.shape} and {b.shape}")
         dist = np.linalg.norm(a - b, axis=-1).astype(np.float64)
         reward = -dist if self._dense else -(dist > self.config.goal_tolerance).astype(np.float64)
+        if self.config.plant != "ideal":
+            return reward
         oor = _info_flags(info, "out_of_range", reward.shape)
         return np.where(oor, reward * (1.0 + self.config.max_episode_steps), reward)
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any, SupportsFloat
 
@@ -15,62 +14,10 @@ from reachboom_gym.backends import Backend
 from reachboom_gym.config import OBS_SIZE, EnvConfig
 from reachboom_gym.envs import task
 from reachboom_gym.envs.task import BackendSpec, GoalRegion
+from reachboom_gym.envs.terms import FLOAT_OPS, TaskConstants, step_terms
 from reachboom_gym.model import BoomParams, forward_kinematics
 
 FloatArray = NDArray[np.float64]
-_INV_SQRT2 = 1.0 / math.sqrt(2.0)
-
-
-def fk_floats(t1: float, t2: float, d3: float) -> tuple[float, float, float, float, float, float, float]:
-    """End-effector position and the pieces of the boom direction, in Python floats.
-
-    Returns (px, py, pz, c1, s1, c2, s2): the position in m (same closed form as
-    :func:`reachboom_gym.model.forward_kinematics`) and the cosines/sines of theta1, theta2.
-    """
-    c1, s1, c2, s2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
-    return (
-        d3 * (0.5 * (s2 * (c1 + 1.0) - c2 * (c1 - 1.0))),
-        d3 * (-s1 * (c2 - s2) * _INV_SQRT2),
-        d3 * (0.5 * (c2 * (c1 + 1.0) - s2 * (c1 - 1.0))),
-        c1,
-        s1,
-        c2,
-        s2,
-    )
-
-
-def ee_velocity(
-    q2: Any, v0: Any, v1: Any, v2: Any, c1: Any, s1: Any, c2: Any, s2: Any
-) -> tuple[Any, Any, Any]:
-    """End-effector velocity J(q) qd (m/s) from d3, the joint rates and cos/sin of theta1, theta2.
-
-    Pure arithmetic, so it takes Python floats (the single env's hot path) and numpy arrays (the
-    vector env) alike.
-    """
-    # du/dtheta1 and du/dtheta2 (see reachboom_gym.model.kinematics.direction_derivatives).
-    a1 = (-0.5 * s1 * (s2 - c2), -c1 * (c2 - s2) * _INV_SQRT2, -0.5 * s1 * (c2 - s2))
-    a2 = (
-        0.5 * (c2 * (c1 + 1.0) + s2 * (c1 - 1.0)),
-        s1 * (c2 + s2) * _INV_SQRT2,
-        0.5 * (-s2 * (c1 + 1.0) - c2 * (c1 - 1.0)),
-    )
-    u = (
-        0.5 * (s2 * (c1 + 1.0) - c2 * (c1 - 1.0)),
-        -s1 * (c2 - s2) * _INV_SQRT2,
-        0.5 * (c2 * (c1 + 1.0) - s2 * (c1 - 1.0)),
-    )
-    w0, w1 = q2 * v0, q2 * v1
-    return (
-        w0 * a1[0] + w1 * a2[0] + v2 * u[0],
-        w0 * a1[1] + w1 * a2[1] + v2 * u[1],
-        w0 * a1[2] + w1 * a2[2] + v2 * u[2],
-    )
-
-
-def ee_speed(q2: float, v0: float, v1: float, v2: float, c1: float, s1: float, c2: float, s2: float) -> float:
-    """End-effector speed |J(q) qd| in m/s from the trigonometric pieces of :func:`fk_floats`."""
-    vx, vy, vz = ee_velocity(q2, v0, v1, v2, c1, s1, c2, s2)
-    return math.sqrt(vx * vx + vy * vy + vz * vz)
 
 
 def action_high(config: EnvConfig) -> NDArray[np.float32]:
@@ -244,6 +191,7 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
         self,
         *,
         dynamics: str = "accel",
+        plant: str = "motor",
         gravity: str | float | None = None,
         actuator_limits: str | ArrayLike | None = None,
         dt: float = 0.1,
@@ -259,6 +207,7 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
     ) -> None:
         self.config: EnvConfig = task.build_config(
             dynamics=dynamics,
+            plant=plant,
             gravity=gravity,
             actuator_limits=actuator_limits,
             dt=dt,
@@ -291,18 +240,12 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
 
     # ----------------------------------------------------------------------------------------- setup
     def _setup_constants(self) -> None:
-        c, p = self.config, self.config.params
-        self._umax = tuple(float(v) for v in c.u_max)
-        self._inv_umax = tuple(1.0 / v for v in self._umax)
-        self._qmin = tuple(float(v) for v in p.q_min)
-        self._qmax = tuple(float(v) for v in p.q_max)
-        self._qdmax = tuple(float(v) for v in p.qd_max)
-        self._Q = tuple(float(v) for v in c.Q)
-        self._R = tuple(float(v) for v in c.R)
-        self._reward_kind = {"paper": 0, "dense": 1, "sparse": 2}[c.reward]
-        self._oor_factor = 1.0 + c.max_episode_steps
-        self._tol = c.goal_tolerance
-        self._speed_tol = c.speed_tolerance
+        c = self.config
+        self._k = TaskConstants.of(c)
+        self._umax = self._k.u_max
+        self._qmin, self._qmax = self._k.q_min, self._k.q_max
+        self._dt = c.dt
+        self._accel = c.dynamics == "accel"
 
     def _setup_spaces(self) -> None:
         self.action_space, self.observation_space = make_spaces(self.config)  # type: ignore[assignment]
@@ -316,6 +259,8 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
         params = self.config.params
         q_init = task.joints_from_option(opts, "init", "init_q", params)
         q_goal = task.joints_from_option(opts, "goal", "goal_q", params)
+        if q_goal is not None:
+            task.check_holdable_goal(q_goal, self.config)
         super().reset(seed=seed)
         q0 = self._q_start if q_init is None else q_init
         if q_goal is None:
@@ -338,8 +283,19 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
 
     def _observe_reset(self) -> tuple[NDArray[np.float32], dict[str, Any]]:
         zero = np.zeros(3)
-        obs, _, _, info = self._evaluate(self._x, zero, zero, 0.0, 0.0, 0.0, False, {})
+        x = self._x
+        contact = np.zeros(3, np.int8) if self.config.plant == "motor" else self._contact_of(x)
+        obs, _, _, info = self._evaluate(x, zero, zero, (0.0, 0.0, 0.0), x[3:], contact, False, {})
         return obs, info
+
+    def _contact_of(self, x: list[float]) -> NDArray[np.int8]:
+        """Contact (3,) int8 read off a state: -1/+1 where a joint is below/above its range, else 0.
+
+        For backends that report none (hardware, plants without stops); the ``motor`` simulator reports
+        the stops' action itself (``info["backend"]["contact"]``).
+        """
+        lo, hi = self._qmin, self._qmax
+        return np.array([(x[j] > hi[j]) - (x[j] < lo[j]) for j in range(3)], dtype=np.int8)
 
     # ------------------------------------------------------------------------------------------ step
     def step(
@@ -360,13 +316,23 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
         c2 = m2 if r2 > m2 else (-m2 if r2 < -m2 else r2)
         clipped = c0 != r0 or c1 != r1 or c2 != r2
         applied = np.array((c0, c1, c2))
+        prev = self._x
         x, binfo = self.backend.step(applied)
         xl = np.asarray(x, dtype=np.float64).tolist()
         if len(xl) != 6:
             raise ValueError(f"the backend returned a state of shape {np.shape(x)}, expected (6,)")
         self._x = xl
+        contact = binfo.get("contact")
+        if contact is None:
+            contact = self._contact_of(xl)
+        if self._accel:  # what the command asks of the joint speeds: qd + u dt
+            dt = self._dt
+            demand: Any = (prev[3] + dt * c0, prev[4] + dt * c1, prev[5] + dt * c2)
+        else:  # the simulator's unsaturated speeds, else the measured ones
+            demand = binfo.get("qd_demand")
+            demand = xl[3:] if demand is None else demand.tolist()
         obs, reward, terminated, info = self._evaluate(
-            xl, applied, a.copy() if a is action else a, c0, c1, c2, clipped, binfo
+            xl, applied, a.copy() if a is action else a, (c0, c1, c2), demand, contact, clipped, binfo
         )
         if self.render_mode is not None:
             self._trail.append(tuple(info["p_ee"].tolist()))
@@ -379,57 +345,31 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
         xl: list[float],
         applied: FloatArray,
         requested: FloatArray,
-        c0: float,
-        c1: float,
-        c2: float,
+        u: tuple[float, float, float],
+        demand: Any,
+        contact: NDArray[np.int8],
         clipped: bool,
         binfo: dict[str, Any],
     ) -> tuple[NDArray[np.float32], float, bool, dict[str, Any]]:
-        """Observation, reward, termination and info of state ``xl`` after applied action (c0, c1, c2)."""
+        """Observation, reward, termination and info of state ``xl`` after the applied action ``u``.
+
+        The terms come from :func:`reachboom_gym.envs.terms.step_terms` on Python floats (the vector
+        env runs the same function on rows).
+        """
+        p, distance, success, cost_state, cost_input, cons, out_of_range, violation, reward, terminated = (
+            step_terms(
+                xl,
+                self._goal,
+                u,
+                demand,
+                bool(contact[0] or contact[1] or contact[2]),
+                self._k,
+                FLOAT_OPS,
+            )
+        )
         q0, q1, q2, v0, v1, v2 = xl
         g0, g1, g2, gx, gy, gz = self._goal
-        px, py, pz, cs1, sn1, cs2, sn2 = fk_floats(q0, q1, q2)
-        ex, ey, ez = px - gx, py - gy, pz - gz
-        distance = math.sqrt(ex * ex + ey * ey + ez * ez)
-        success = distance <= self._tol and ee_speed(q2, v0, v1, v2, cs1, sn1, cs2, sn2) <= self._speed_tol
-        e0, e1, e2 = q0 - g0, q1 - g1, q2 - g2
-        Q, R = self._Q, self._R
-        cost_state = (
-            Q[0] * (e0 * e0)
-            + Q[1] * (e1 * e1)
-            + Q[2] * (e2 * e2)
-            + Q[3] * (v0 * v0)
-            + Q[4] * (v1 * v1)
-            + Q[5] * (v2 * v2)
-        )
-        cost_input = R[0] * (c0 * c0) + R[1] * (c1 * c1) + R[2] * (c2 * c2)
-        lo, hi, iu, um, vm = self._qmin, self._qmax, self._inv_umax, self._umax, self._qdmax
-        cons = {
-            "action_theta1": abs(c0) / um[0] - 1.0,
-            "action_theta2": abs(c1) / um[1] - 1.0,
-            "action_d3": abs(c2) / um[2] - 1.0,
-            "lower_theta1": lo[0] - q0,
-            "lower_theta2": lo[1] - q1,
-            "lower_d3": lo[2] - q2,
-            "upper_theta1": q0 - hi[0],
-            "upper_theta2": q1 - hi[1],
-            "upper_d3": q2 - hi[2],
-            "speed_theta1": abs(v0) / vm[0] - 1.0,
-            "speed_theta2": abs(v1) / vm[1] - 1.0,
-            "speed_d3": abs(v2) / vm[2] - 1.0,
-        }
-        out_of_range = q0 < lo[0] or q1 < lo[1] or q2 < lo[2] or q0 > hi[0] or q1 > hi[1] or q2 > hi[2]
-        violation = out_of_range or max(cons.values()) > 0.0
-        kind = self._reward_kind
-        if kind == 0:
-            reward = -(cost_state + cost_input)
-        elif kind == 1:
-            a0, a1, a2 = c0 * iu[0], c1 * iu[1], c2 * iu[2]
-            reward = -distance - (0.01 / 3.0) * (a0 * a0 + a1 * a1 + a2 * a2)
-        else:
-            reward = 0.0 if success else -1.0
-        if out_of_range:
-            reward *= self._oor_factor
+        px, py, pz = p
         obs = np.array((q0, q1, q2, v0, v1, v2, g0, g1, g2, gx, gy, gz, px, py, pz), dtype=np.float32)
         info = {
             "applied_action": applied,
@@ -440,12 +380,13 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
             "out_of_range": out_of_range,
             "cost_state": cost_state,
             "cost_input": cost_input,
-            "p_ee": np.array((px, py, pz)),
+            "p_ee": np.array(p),
             "distance": distance,
             "is_success": success,
+            "contact": contact,
             "backend": binfo,
         }
-        return obs, reward, success or out_of_range, info
+        return obs, reward, terminated, info
 
     # ------------------------------------------------------------------------------------ properties
     @property

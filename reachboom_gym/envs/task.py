@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from reachboom_gym.backends import Backend, SimBackend
 from reachboom_gym.config import ACTUATOR_LIMIT_PRESETS, EnvConfig, resolve_actuator_limits
+from reachboom_gym.envs.terms import CONSTRAINT_NAMES, JOINT_NAMES
 from reachboom_gym.model import (
     BoomParams,
     check_model,
@@ -27,6 +28,8 @@ from reachboom_gym.model import (
     inverse_kinematics,
 )
 from reachboom_gym.model.dynamics import TORQUE_MODELS
+from reachboom_gym.model.plant import check_plant
+from reachboom_gym.model.safety import is_holdable
 
 FloatArray = NDArray[np.float64]
 
@@ -48,17 +51,6 @@ def default_substeps(dynamics: str, dt: float) -> int:
 
 #: The retracted start of the paper's reach task, Cartesian, m.
 START_POSITION = (0.0, 0.0, 0.05)
-#: Joint names used in constraint names.
-JOINT_NAMES = ("theta1", "theta2", "d3")
-#: Names of the constraint values in ``info["constraints"]``, in order. Each is g <= 0 when safe:
-#: ``action_<j>`` = |u_j| / u_max_j - 1 of the applied action; ``lower_<j>`` = q_min_j - q_j and
-#: ``upper_<j>`` = q_j - q_max_j (joint range, rad or m); ``speed_<j>`` = |qd_j| / qd_max_j - 1.
-CONSTRAINT_NAMES: tuple[str, ...] = (
-    tuple(f"action_{j}" for j in JOINT_NAMES)
-    + tuple(f"lower_{j}" for j in JOINT_NAMES)
-    + tuple(f"upper_{j}" for j in JOINT_NAMES)
-    + tuple(f"speed_{j}" for j in JOINT_NAMES)
-)
 #: Goal candidates examined per rejection-sampling round.
 GOAL_BATCH = 16
 #: Uniform candidates drawn per generator call.
@@ -144,13 +136,16 @@ INFO_KEYS: tuple[str, ...] = (
     "p_ee",
     "distance",
     "is_success",
+    "contact",
     "backend",
 )
+__all__ = ["CONSTRAINT_NAMES", "INFO_KEYS", "JOINT_NAMES"]
 
 
 def build_config(
     *,
     dynamics: str = "accel",
+    plant: str = "motor",
     gravity: str | float | None = None,
     actuator_limits: str | ArrayLike | None = None,
     dt: float = 0.1,
@@ -165,6 +160,7 @@ def build_config(
 
     Args:
         dynamics: ``accel``, ``paper`` or ``lagrangian``.
+        plant: ``motor`` or ``ideal`` (see :class:`EnvConfig`).
         gravity: preset name (``earth``, ``mars``, ``moon``, ``zero``), a magnitude in m/s^2, or None to
             keep ``params.gravity`` (default Earth).
         actuator_limits: preset (accel model) or 3 numbers; None: ``moderate`` (accel) or
@@ -178,6 +174,7 @@ def build_config(
         params: boom parameters (default :class:`BoomParams`).
     """
     check_model(dynamics)
+    check_plant(plant)
     params = params if params is not None else BoomParams()
     if not isinstance(params, BoomParams):
         raise ValueError(f"params must be a BoomParams, got {type(params).__name__}")
@@ -204,6 +201,7 @@ def build_config(
         raise ValueError(f"unknown reward {reward!r}; accepted: {list(REWARD_KINDS)}")
     return EnvConfig(
         dynamics=dynamics,
+        plant=plant,
         params=params,
         u_max=u_max,
         dt=float(dt),
@@ -218,11 +216,13 @@ def build_config(
 def make_backend(spec: BackendSpec, config: EnvConfig, num_envs: int = 1) -> Backend:
     """The env's backend: built from ``config`` (None), given (a Backend), or made by ``spec(config)``.
 
-    Raises ``ValueError`` when the backend's ``dt`` or ``model`` disagree with the config, or when its
-    ``num_envs`` is not ``num_envs``.
+    Raises ``ValueError`` when the backend's ``dt`` or ``model`` disagree with the config, when it
+    declares a ``plant`` other than the config's, or when its ``num_envs`` is not ``num_envs``.
     """
     if spec is None:
-        backend: Backend = SimBackend(config.params, config.dynamics, config.dt, config.substeps, num_envs)
+        backend: Backend = SimBackend(
+            config.params, config.dynamics, config.dt, config.substeps, num_envs, plant=config.plant
+        )
     elif isinstance(spec, Backend):
         backend = spec
     elif callable(spec):
@@ -239,6 +239,9 @@ def make_backend(spec: BackendSpec, config: EnvConfig, num_envs: int = 1) -> Bac
         raise ValueError(
             f"backend.model = {backend.model!r} differs from the env's dynamics {config.dynamics!r}"
         )
+    plant = getattr(backend, "plant", None)
+    if plant is not None and plant != config.plant:
+        raise ValueError(f"backend.plant = {plant!r} differs from the env's plant {config.plant!r}")
     if int(getattr(backend, "num_envs", 1)) != num_envs:
         raise ValueError(f"backend.num_envs = {backend.num_envs!r}, the env needs {num_envs}")
     return backend
@@ -293,6 +296,37 @@ def joints_from_option(
             )
         return q.copy()
     return None
+
+
+_INPUT_UNITS = ("N*m", "N*m", "N")
+
+
+def check_holdable_goal(q_goal: FloatArray, config: EnvConfig) -> None:
+    """Refuse goals (3,) or (M, 3) that a torque-model env cannot hold at rest within its actuator limits.
+
+    At rest at q_goal the inputs must equal the gravity load G(q_goal); a goal where some |G_j| exceeds
+    u_max_j (the XL430 stall torque by default) cannot be held, so no policy can finish there. Uses
+    :func:`reachboom_gym.model.safety.is_holdable` (the feasibility map's logic; stall torques only, not
+    the bending limit). Accel-model envs take every goal in the joint range.
+
+    Raises:
+        ValueError: naming the goal, the joint, the torque (or force) needed and the limit.
+    """
+    if config.dynamics not in TORQUE_MODELS:
+        return
+    q = np.asarray(q_goal, dtype=float).reshape(-1, 3)
+    ok = is_holdable(q, config.params, config.u_max, bending=False)
+    if bool(np.all(ok)):
+        return
+    bad = q[int(np.argmin(ok))]
+    need = np.abs(gravity_torque(bad, config.params))
+    limit = np.asarray(config.u_max, dtype=float)
+    j = int(np.argmax(need / limit))
+    raise ValueError(
+        f"goal q = {bad.tolist()} cannot be held at rest: joint {JOINT_NAMES[j]} needs {need[j]:.3g} "
+        f"{_INPUT_UNITS[j]} against gravity (g = {config.params.gravity} m/s^2), beyond its limit "
+        f"{limit[j]:.3g} {_INPUT_UNITS[j]}; choose a shorter boom or a goal nearer the vertical"
+    )
 
 
 def check_options(options: Mapping[str, Any] | None) -> Mapping[str, Any]:

@@ -15,12 +15,12 @@ from numpy.typing import ArrayLike, NDArray
 from reachboom_gym.backends import Backend
 from reachboom_gym.config import OBS_SIZE, EnvConfig
 from reachboom_gym.envs import task
-from reachboom_gym.envs.reach_boom import ee_velocity, make_spaces
+from reachboom_gym.envs.reach_boom import make_spaces
 from reachboom_gym.envs.task import CONSTRAINT_NAMES, BackendSpec, GoalRegion
+from reachboom_gym.envs.terms import ARRAY_OPS, TaskConstants, step_terms
 from reachboom_gym.model import BoomParams, forward_kinematics
 
 FloatArray = NDArray[np.float64]
-_INV_SQRT2 = 1.0 / np.sqrt(2.0)
 
 
 class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDArray[np.float64]]):
@@ -53,6 +53,7 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
         num_envs: int = 1,
         *,
         dynamics: str = "accel",
+        plant: str = "motor",
         gravity: str | float | None = None,
         actuator_limits: str | ArrayLike | None = None,
         dt: float = 0.1,
@@ -74,6 +75,7 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
         self.render_mode = None
         self.config: EnvConfig = task.build_config(
             dynamics=dynamics,
+            plant=plant,
             gravity=gravity,
             actuator_limits=actuator_limits,
             dt=dt,
@@ -90,38 +92,23 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         c, p = self.config, self.config.params
-
-        def col(v: Any) -> FloatArray:
-            # Constants pre-broadcast to (k, N): same-shape ufuncs are faster than broadcasting a column.
-            return np.ascontiguousarray(
-                np.broadcast_to(np.asarray(v, dtype=np.float64)[:, None], (len(v), n))
-            )
-
         n = self.num_envs
-
-        self._umax_col = col(c.u_max)
+        self._k = TaskConstants.of(c)
+        self._umax_col = np.ascontiguousarray(np.broadcast_to(np.asarray(c.u_max)[:, None], (3, n)))
         self._neg_umax_col = -self._umax_col
-        self._inv_umax_col = 1.0 / self._umax_col
-        self._g_scale = np.concatenate((self._umax_col, col(p.qd_max)))  # |u|/u_max, |qd|/qd_max rows
-        self._qmin_col = col(p.q_min)
-        self._qmax_col = col(p.q_max)
-        self._qdmax_col = col(p.qd_max)
-        self._Q_col = col(c.Q)
-        self._R_col = col(c.R)
-        self._reward_kind = {"paper": 0, "dense": 1, "sparse": 2}[c.reward]
-        self._oor_factor = 1.0 + c.max_episode_steps
+        self._qmin_col = np.asarray(p.q_min)[:, None]
+        self._qmax_col = np.asarray(p.q_max)[:, None]
+        self._accel = c.dynamics == "accel"
         self._q_start = task.start_joints(p)
         self._start_accepted = task.always_accepted(self._q_start, c, self.goal_region)
         self._cons_masks = ["_" + k for k in CONSTRAINT_NAMES]
-        order = [f"{kind}_{j}" for kind in ("action", "speed", "lower", "upper") for j in task.JOINT_NAMES]
-        self._cons_rows = [(name, order.index(name)) for name in CONSTRAINT_NAMES]
         self._q_start_rows = np.tile(self._q_start, (n, 1))
         self._info_masks = ["_" + k for k in task.INFO_KEYS]
         n = self.num_envs
         self._sampler = task.GoalSampler(n, c, self.goal_region)
         self._xt = np.zeros((6, n))
         self._goal_t = np.zeros((6, n))  # rows q_goal (3), p_goal (3)
-        self._goal6 = np.zeros((6, n))  # rows q_goal (3), zero joint rates (3): the cost's x_goal
+        self._goal_rows = list(self._goal_t)  # its rows, as step_terms reads them
         self._work = np.zeros((OBS_SIZE, n))  # the observation's rows, transposed into each obs
         self._elapsed = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
@@ -155,9 +142,26 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
         self._autoreset[:] = False
         self._has_reset = True
         obs, _, _, info = self._evaluate(
-            self._xt, np.zeros((3, n)), np.zeros((n, 3)), np.zeros(n, dtype=bool), {}
+            self._xt,
+            np.zeros((3, n)),
+            np.zeros((n, 3)),
+            self._xt[3:6],
+            self._reset_contact(self._xt),
+            np.zeros(n, dtype=bool),
+            {},
         )
         return obs, info
+
+    def _reset_contact(self, xt: FloatArray) -> NDArray[np.int8]:
+        """Contact (N, 3) of states (6, N) at a reset: none on the motor plant, else read off the state."""
+        if self.config.plant == "motor":
+            return np.zeros((self.num_envs, 3), dtype=np.int8)
+        return self._contact_of(xt)
+
+    def _contact_of(self, xt: FloatArray) -> NDArray[np.int8]:
+        """Contact (N, 3) int8 read off states (6, N): -1/+1 below/above the joint range (as the single env)."""
+        q = xt[0:3]
+        return ((q > self._qmax_col).astype(np.int8) - (q < self._qmin_col).astype(np.int8)).T.copy()
 
     def _reset_options(self, options: Mapping[str, Any] | None) -> tuple[FloatArray, FloatArray | None]:
         opts = task.check_options(options)
@@ -177,13 +181,14 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
             qs = [task.joints_from_option({key: r}, cart, joint, params) for r in rows]
             out.append(np.stack([q for q in qs if q is not None]))
         q_init = out[0] if out[0] is not None else np.tile(self._q_start, (n, 1))
+        if out[1] is not None:
+            task.check_holdable_goal(out[1], self.config)
         return q_init, out[1]
 
     def _set_goals(self, rows: NDArray[np.intp], goals: FloatArray) -> None:
         """Store goals [q_goal, p_goal] (M, 6) of the envs ``rows``."""
         gt = goals.T
         self._goal_t[:, rows] = gt
-        self._goal6[:3, rows] = gt[:3]
         self._work[6:12, rows] = gt
 
     # ------------------------------------------------------------------------------------------- step
@@ -211,12 +216,27 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
             app_t[:, resets] = 0.0
             requested[resets] = 0.0
             clipped[resets] = False
+        prev_v = self._xt[3:6]
         x, binfo = self.backend.step(app_t.T)
+        contact = binfo.get("contact")
         if resets.size:
             x = self._autoreset_rows(resets, np.asarray(x, dtype=np.float64))
         xt = np.ascontiguousarray(np.asarray(x, dtype=np.float64).T)
         self._xt = xt
-        obs, reward, terminated, info = self._evaluate(xt, app_t, requested, clipped, binfo)
+        if contact is None:
+            contact = self._contact_of(xt)
+        if self._accel:  # what the command asks of the joint speeds: qd + u dt
+            demand = app_t * self.config.dt
+            demand += prev_v
+        else:  # the simulator's unsaturated speeds, else the measured ones
+            qd = binfo.get("qd_demand")
+            demand = xt[3:6] if qd is None else np.array(qd, dtype=np.float64).T
+        if resets.size:
+            contact = contact.copy() if contact is binfo.get("contact") else contact
+            contact[resets] = self._reset_contact(xt)[resets]
+            demand = np.array(demand)
+            demand[:, resets] = xt[3:6, resets]
+        obs, reward, terminated, info = self._evaluate(xt, app_t, requested, demand, contact, clipped, binfo)
         elapsed = self._elapsed
         elapsed += 1
         truncated = elapsed >= self.config.max_episode_steps
@@ -241,80 +261,46 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
         xt: FloatArray,
         app_t: FloatArray,
         requested: FloatArray,
+        demand: FloatArray,
+        contact: NDArray[np.int8],
         clipped: NDArray[np.bool_],
         binfo: dict[str, Any],
     ) -> tuple[NDArray[np.float32], FloatArray, NDArray[np.bool_], dict[str, Any]]:
-        """Batched twin of ``ReachBoomEnv._evaluate`` on states ``xt`` (6, N) and actions ``app_t`` (3, N).
+        """Observation, reward, termination and info of states ``xt`` (6, N) after actions ``app_t`` (3, N).
 
-        Same formulas and order of floating-point operations as the single env, so results are equal.
+        ``demand`` (3, N): the speeds the commands ask for; ``contact`` (N, 3). The terms come from
+        :func:`reachboom_gym.envs.terms.step_terms` on rows, the function the single env runs on floats.
         """
-        c = self.config
         n = self.num_envs
-        gt = self._goal_t
-        cs = np.cos(xt[0:2])
-        sn = np.sin(xt[0:2])
-        p = _fk_rows(cs, sn, xt[2])
-        e = p - gt[3:6]
-        e *= e
-        distance = np.sqrt(e.sum(axis=0))
-        success = distance <= c.goal_tolerance
-        if success.any():
-            near = np.flatnonzero(success)
-            speed = _ee_speed(xt[2:6, near], cs[:, near], sn[:, near])
-            success[near] = speed <= c.speed_tolerance
-        e6 = xt - self._goal6
-        e6 *= e6
-        e6 *= self._Q_col
-        cost_state = e6.sum(axis=0)
-        ui = app_t * app_t
-        ui *= self._R_col
-        cost_input = ui.sum(axis=0)
-        g = np.empty((12, n))
-        # Rows: action (3), speed (3), lower (3), upper (3); named in _cons_rows' order.
-        np.abs(app_t, out=g[0:3])
-        np.abs(xt[3:6], out=g[3:6])
-        g[0:6] /= self._g_scale
-        g[0:6] -= 1.0
-        np.subtract(self._qmin_col, xt[0:3], out=g[6:9])
-        np.subtract(xt[0:3], self._qmax_col, out=g[9:12])
-        positive = g > 0.0
-        out_of_range = positive[6:12].any(axis=0)
-        violation = positive.any(axis=0)
-        if self._reward_kind == 0:
-            reward = cost_state + cost_input
-            np.negative(reward, out=reward)
-        elif self._reward_kind == 1:
-            an = app_t * self._inv_umax_col
-            an *= an
-            reward = -distance - (0.01 / 3.0) * an.sum(axis=0)
-        else:
-            reward = np.where(success, 0.0, -1.0)
-        if out_of_range.any():
-            reward = np.where(out_of_range, reward * self._oor_factor, reward)
+        touching = contact.any(axis=1)
+        t = step_terms(xt, self._goal_rows, app_t, demand, touching, self._k, ARRAY_OPS)
         work = self._work  # rows: x (6), q_goal and p_goal (6, kept from reset), p_ee (3)
         work[0:6] = xt
-        work[12:15] = p
+        p = work[12:15]
+        p[0], p[1], p[2] = t.p_ee
         obs = np.empty((n, OBS_SIZE), dtype=np.float32)
         obs[...] = work.T
         mask = np.ones(n, dtype=bool)
-        cons: dict[str, Any] = {name: g[row] for name, row in self._cons_rows}
+        cons = t.constraints
         cons.update(dict.fromkeys(self._cons_masks, mask))
         info = {
             "applied_action": app_t.T,
             "requested_action": requested,
             "clipped": clipped,
             "constraints": cons,
-            "violation": violation,
-            "out_of_range": out_of_range,
-            "cost_state": cost_state,
-            "cost_input": cost_input,
-            "p_ee": p.T,
-            "distance": distance,
-            "is_success": success,
+            "violation": t.violation,
+            "out_of_range": t.out_of_range,
+            "cost_state": t.cost_state,
+            "cost_input": t.cost_input,
+            "p_ee": p.T.copy(),
+            "distance": t.distance,
+            "is_success": t.success,
+            "contact": contact,
             "backend": binfo,
         }
         info.update(dict.fromkeys(self._info_masks, mask))
-        return obs, reward, success | out_of_range, info
+        reward = t.reward if isinstance(t.reward, np.ndarray) else np.full(n, t.reward)
+        return obs, reward, t.terminated, info
 
     # ------------------------------------------------------------------------------------ properties
     @property
@@ -335,33 +321,3 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
     def close_extras(self, **kwargs: Any) -> None:
         """Close the backend."""
         self.backend.close()
-
-
-def _fk_rows(cs: FloatArray, sn: FloatArray, d3: FloatArray) -> FloatArray:
-    """End-effector positions (3, N) from cos/sin rows (2, N) of theta1, theta2 and d3 (N,).
-
-    The expression of :func:`reachboom_gym.envs.reach_boom.fk_floats`, evaluated in the same order.
-    """
-    c1, c2 = cs
-    s1, s2 = sn
-    ca, cb = c1 + 1.0, c1 - 1.0
-    out = np.empty((3, d3.shape[0]))
-    np.multiply(s2, ca, out=out[0])
-    out[0] -= c2 * cb
-    np.negative(s1, out=out[1])
-    out[1] *= c2 - s2
-    out[1] *= _INV_SQRT2
-    np.multiply(c2, ca, out=out[2])
-    out[2] -= s2 * cb
-    out[0::2] *= 0.5
-    out *= d3
-    return out
-
-
-def _ee_speed(qv: FloatArray, cs: FloatArray, sn: FloatArray) -> FloatArray:
-    """Batched :func:`reachboom_gym.envs.reach_boom.ee_speed` from rows (d3, qd) (4, M) and cos/sin (2, M)."""
-    q2, v0, v1, v2 = qv
-    c1, c2 = cs
-    s1, s2 = sn
-    vx, vy, vz = ee_velocity(q2, v0, v1, v2, c1, s1, c2, s2)
-    return np.sqrt(vx * vx + vy * vy + vz * vz)

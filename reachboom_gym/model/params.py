@@ -68,9 +68,14 @@ class BoomParams:
         q_min, q_max: joint ranges (rad, rad, m). d3 in [0.05, 2.0] m: the paper's retracted start is
             5 cm and the issue's default full reach is 2 m. The gimbal ranges are +-pi (theta1) and
             +-pi/2 (theta2), the workspace of the paper's experiments and more.
-        qd_max: joint speed limits (rad/s, rad/s, m/s). Gimbals: 1.0 rad/s, a safe-operation choice
-            (well below the XL430's 6.4 rad/s no-load speed). Boom: the XL430's 61 rpm no-load speed
-            times 0.169 m per turn = 0.17 m/s, the saturation seen on the hardware (paper Fig. 10).
+        qd_max: joint speed limits (rad/s, rad/s, m/s), the safety limits planners respect. Gimbals:
+            1.0 rad/s, a safe-operation choice (well below the XL430's 6.4 rad/s no-load speed). Boom: the
+            XL430's 61 rpm no-load speed times 0.169 m per turn = 0.17 m/s, the saturation seen on the
+            hardware (paper Fig. 10).
+        qd_saturation: what the motors can do (rad/s, rad/s, m/s): the speeds at which the XL430s saturate
+            in velocity mode, where the ``motor`` plant clips the joint speeds. Gimbals: the no-load
+            speed :data:`XL430_NO_LOAD_SPEED` (6.39 rad/s); boom: that speed through the spool radius
+            (0.17 m/s, equal to its ``qd_max``).
         armature: reflected rotor inertia added to M's diagonal (kg*m^2, kg*m^2, kg). Zero reproduces
             the paper's M; the default is :data:`DEFAULT_ARMATURE` (XL430 rotor inertia times the
             gear ratio squared, through the spool radius for the boom).
@@ -94,6 +99,11 @@ class BoomParams:
     q_min: tuple[float, float, float] = (-np.pi, -np.pi / 2, 0.05)
     q_max: tuple[float, float, float] = (np.pi, np.pi / 2, 2.0)
     qd_max: tuple[float, float, float] = (1.0, 1.0, XL430_NO_LOAD_SPEED * SPOOL_RADIUS)
+    qd_saturation: tuple[float, float, float] = (
+        XL430_NO_LOAD_SPEED,
+        XL430_NO_LOAD_SPEED,
+        XL430_NO_LOAD_SPEED * SPOOL_RADIUS,
+    )
     armature: tuple[float, float, float] = field(default=DEFAULT_ARMATURE)
     torque_max: tuple[float, float, float] = (
         XL430_STALL_TORQUE,
@@ -114,14 +124,14 @@ class BoomParams:
         if norm == 0.0:
             raise ValueError(f"gravity_dir must be nonzero, got {self.gravity_dir!r}")
         object.__setattr__(self, "gravity_dir", tuple(float(v) for v in gdir / norm))
-        for name in ("q_min", "q_max", "qd_max", "armature", "torque_max"):
+        for name in ("q_min", "q_max", "qd_max", "qd_saturation", "armature", "torque_max"):
             object.__setattr__(self, name, _as_triple(name, getattr(self, name)))
         lo, hi = np.asarray(self.q_min), np.asarray(self.q_max)
         if np.any(lo >= hi):
             raise ValueError(f"q_min must be below q_max, got q_min={self.q_min}, q_max={self.q_max}")
         if lo[2] <= 0:
             raise ValueError(f"d_min (q_min[2]) must be > 0 m, got {self.q_min[2]!r}")
-        for name in ("qd_max", "torque_max"):
+        for name in ("qd_max", "qd_saturation", "torque_max"):
             if np.any(np.asarray(getattr(self, name)) <= 0):
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
         if np.any(np.asarray(self.armature) < 0):

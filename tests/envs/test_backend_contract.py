@@ -17,9 +17,9 @@ from reachboom_gym.model import BoomParams, discrete_step
 class LaggingBackend(Backend):
     """A plant that applies each command one period late (a real, if simple, backend)."""
 
-    def __init__(self, dt: float = 0.1, model: str = "accel") -> None:
+    def __init__(self, dt: float = 0.1, model: str = "accel", plant: str = "motor") -> None:
         self.dt, self.model = dt, model
-        self.sim = SimBackend(model=model, dt=dt)
+        self.sim = SimBackend(model=model, dt=dt, plant=plant)
         self.pending = np.zeros(3)
         self.steps = 0
         self.closed = 0
@@ -62,9 +62,30 @@ def test_backend_factory_gets_the_config() -> None:
     assert seen == [env.config] and env.backend.model == "paper"
 
 
+def test_backend_without_contact_report() -> None:
+    """A backend that reports no contact (hardware, a plant without stops): the env reads it off the state."""
+    env = ReachBoomEnv(backend=LaggingBackend(plant="ideal"))
+    env.reset(seed=0)
+    env.step([0.0, 0.0, -0.5])
+    _, _, terminated, _, info = env.step([0.0, 0.0, 0.0])  # the retract arrives: nothing stops it
+    np.testing.assert_array_equal(info["contact"], [0, 0, -1])
+    assert info["out_of_range"] and info["violation"] and not terminated  # the motor task never ends so
+    assert env.state[2] < 0.05
+    ideal = ReachBoomEnv(backend=LaggingBackend(plant="ideal"), plant="ideal")
+    ideal.reset(seed=0)
+    ideal.step([0.0, 0.0, -0.5])
+    assert ideal.step([0.0, 0.0, 0.0])[2]
+
+
 @pytest.mark.parametrize(
     "backend",
-    [LaggingBackend(dt=0.05), LaggingBackend(model="lagrangian"), lambda c: "not a backend", "sim"],
+    [
+        LaggingBackend(dt=0.05),
+        LaggingBackend(model="lagrangian"),
+        lambda c: "not a backend",
+        "sim",
+        SimBackend(plant="ideal"),  # the env's default plant is "motor"
+    ],
 )
 def test_mismatched_backend_raises(backend: object) -> None:
     with pytest.raises(ValueError):
@@ -92,13 +113,13 @@ def test_vector_env_checks_num_envs() -> None:
     v.step(np.zeros((4, 3)))
 
 
-def test_sim_backend_fast_paths_equal_discrete_step() -> None:
+def test_ideal_sim_backend_fast_paths_equal_discrete_step() -> None:
     rng = np.random.default_rng(0)
     p = BoomParams()
     for shape in [(6,), (7, 6)]:
         x0 = rng.normal(size=shape)
         u = rng.normal(size=shape[:-1] + (3,))
-        b = SimBackend(p, "accel", 0.1, num_envs=1 if len(shape) == 1 else shape[0])
+        b = SimBackend(p, "accel", 0.1, num_envs=1 if len(shape) == 1 else shape[0], plant="ideal")
         b.reset(x0)
         x = x0
         for _ in range(3):
@@ -107,7 +128,7 @@ def test_sim_backend_fast_paths_equal_discrete_step() -> None:
             np.testing.assert_array_equal(xb, x)
             assert info == {}
         np.testing.assert_array_equal(b.state, x)
-    b = SimBackend(p, "lagrangian", 0.1, 4)
+    b = SimBackend(p, "lagrangian", 0.1, 4, plant="ideal")
     x0 = np.array([0.1, 0.2, 0.5, 0.0, 0.1, 0.0])
     b.reset(x0)
     np.testing.assert_array_equal(

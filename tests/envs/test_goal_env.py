@@ -24,7 +24,7 @@ def test_dict_observation_and_reward_consistency() -> None:
 
 
 def test_compute_reward_batched_with_infos() -> None:
-    env = ReachBoomGoalEnv()
+    env = ReachBoomGoalEnv(plant="ideal")
     a = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]], dtype=np.float32)
     d = np.array([[0.0, 0.0, 1.02], [0.0, 0.0, 1.5], [0.0, 0.0, 1.0]], dtype=np.float32)
     infos = np.array([{"out_of_range": False}, {"out_of_range": False}, {"out_of_range": True}], dtype=object)
@@ -33,6 +33,8 @@ def test_compute_reward_batched_with_infos() -> None:
     np.testing.assert_array_equal(env.compute_reward(a, d, None), [0.0, -1.0, 0.0])
     oor = env.compute_reward(a[1], d[1], {"out_of_range": True})
     assert oor == -1.0 * (1 + env.config.max_episode_steps)
+    motor = ReachBoomGoalEnv()  # the motor plant's stops end nothing: no out-of-range factor
+    np.testing.assert_array_equal(motor.compute_reward(a, d, infos), [0.0, -1.0, 0.0])
     dense = ReachBoomGoalEnv(reward="dense")
     np.testing.assert_allclose(dense.compute_reward(a, d, None), [-0.02, -0.5, 0.0], atol=1e-6)
     with pytest.raises(ValueError):
@@ -40,10 +42,14 @@ def test_compute_reward_batched_with_infos() -> None:
 
 
 def test_leaving_range_penalty_in_step() -> None:
-    env = gym.make("ReachBoomGoal-v0")
+    env = gym.make("ReachBoomGoal-v0", plant="ideal")
     env.reset(seed=0)
     _, r, term, _, info = env.step(np.array([0.0, 0.0, -0.5]))
     assert term and info["out_of_range"] and r == -(1 + 200)
+    motor = gym.make("ReachBoomGoal-v0")
+    motor.reset(seed=0)
+    _, r, term, _, info = motor.step(np.array([0.0, 0.0, -0.5]))
+    assert not term and info["contact"][2] == -1 and r == -1.0
 
 
 @pytest.mark.slow
@@ -53,7 +59,8 @@ def test_sb3_her_runs() -> None:
     from stable_baselines3 import SAC, HerReplayBuffer
 
     torch.set_num_threads(1)
-    env = RescaleAction(gym.make("ReachBoomGoal-v0"), np.float32(-1.0), np.float32(1.0))
+    # 32-step episodes (gym.make's TimeLimit): HER samples once an episode has ended.
+    env = RescaleAction(gym.make("ReachBoomGoal-v0", max_episode_steps=32), np.float32(-1.0), np.float32(1.0))
     model = SAC(
         "MultiInputPolicy",
         env,

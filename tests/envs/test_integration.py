@@ -30,18 +30,23 @@ def test_default_substeps_step_error_below_1e_4(model: str, gravity: str) -> Non
     assert coarse > 1e-4  # why the default is not 4: the retracted boom's small inertia at full torque
 
 
+@pytest.mark.parametrize("plant", ["motor", "ideal"])
 @pytest.mark.parametrize("gravity", ["earth", "moon"])
-def test_observations_stay_in_bounds_under_random_torques(gravity: str) -> None:
+def test_observations_stay_in_bounds_under_random_torques(gravity: str, plant: str) -> None:
     n = 64 if BUDGET == "small" else 256
-    env = ReachBoomVectorEnv(n, dynamics="lagrangian", gravity=gravity)
+    env = ReachBoomVectorEnv(n, dynamics="lagrangian", gravity=gravity, plant=plant)
     env.action_space.seed(0)
     obs, _ = env.reset(seed=0)
-    ends = 0
+    ends = contacts = 0
     for _ in range(60 if BUDGET == "small" else 200):
-        obs, _, term, trunc, _ = env.step(env.action_space.sample())
+        obs, _, term, trunc, info = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs)
         ends += int(np.count_nonzero(term | trunc))
-    assert ends > 0  # episodes did end out of range (the bounds were exercised)
+        contacts += int(np.count_nonzero(info["contact"]))
+    if plant == "ideal":
+        assert ends > 0  # episodes did end out of range (the bounds were exercised)
+    else:
+        assert contacts > 0 and ends == 0  # the stops were hit and held
 
 
 def test_accel_observations_stay_in_bounds_with_lenient_limits() -> None:

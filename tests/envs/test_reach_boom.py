@@ -27,6 +27,7 @@ INFO_KEYS = {
     "p_ee",
     "distance",
     "is_success",
+    "contact",
     "backend",
 }
 
@@ -61,6 +62,8 @@ def test_unknown_kwarg_raises() -> None:
         {"goal_region": {"q_low": (-1, -1, 0.3), "q_high": (1, 1, 2.5)}},
         {"goal_region": {"centre": 1}},
         {"render_mode": "ascii"},
+        {"plant": "real"},
+        {"plant": None},
     ],
 )
 def test_bad_kwargs_raise_value_error(kwargs: dict[str, object]) -> None:
@@ -126,8 +129,14 @@ def test_constraint_values() -> None:
     assert g["action_theta1"] == 0.0 and g["action_theta2"] == 0.0 and g["action_d3"] == 0.0
     q = env.state[:3]
     assert g["lower_d3"] == pytest.approx(0.05 - q[2]) and g["upper_theta1"] == pytest.approx(q[0] - math.pi)
-    for _ in range(5):  # the boom speeds past its 0.17 m/s limit: a violation, not an episode end
+    for _ in range(5):  # the boom is asked past its 0.17 m/s limit: the motor saturates, a violation
         _, _, terminated, _, info = env.step([0.0, 0.0, 0.5])
+    cap = env.config.params.qd_saturation[2]  # 0.1716 m/s, the boom's qd_max too
+    assert env.state[5] == pytest.approx(cap, rel=1e-12) and info["constraints"]["speed_d3"] <= 1e-12
+    assert info["constraints"]["speed_demand_d3"] > 0 and info["violation"] and not terminated
+    ideal = make(plant="ideal")
+    for _ in range(5):  # the ideal plant goes faster: the speed itself is the violation, not an episode end
+        _, _, terminated, _, info = ideal.step([0.0, 0.0, 0.5])
     assert info["constraints"]["speed_d3"] > 0 and info["violation"] and not terminated
 
 
@@ -219,8 +228,21 @@ def test_success_needs_slow_end_effector() -> None:
     assert info["distance"] < 1e-9 and info["is_success"] and terminated
 
 
-def test_terminates_on_leaving_joint_range_with_penalty() -> None:
+def test_motor_plant_stops_hold_and_never_end_the_episode() -> None:
     env = make()
+    for _ in range(3):
+        _, reward, terminated, truncated, info = env.step([0.0, 0.0, -0.5])  # retract into the stop
+        assert not (terminated or truncated or info["out_of_range"]) and info["violation"]
+        np.testing.assert_array_equal(info["contact"], [0, 0, -1])
+        assert info["contact"].dtype == np.int8 and env.state[2] == 0.05 and env.state[5] == 0.0
+        assert reward == pytest.approx(-(info["cost_state"] + info["cost_input"]))  # no penalty factor
+    _, _, _, _, info = env.step([0.0, 0.0, 0.0])  # resting on the stop is not contact
+    np.testing.assert_array_equal(info["contact"], 0)
+    assert not info["violation"]
+
+
+def test_ideal_plant_terminates_on_leaving_joint_range_with_penalty() -> None:
+    env = make(plant="ideal")
     _, reward, terminated, truncated, info = env.step([0.0, 0.0, -0.5])  # retract below d_min
     assert terminated and not truncated and info["out_of_range"] and info["violation"]
     assert info["constraints"]["lower_d3"] > 0

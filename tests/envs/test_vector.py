@@ -15,11 +15,10 @@ from reachboom_gym.envs import ReachBoomEnv
 from reachboom_gym.envs.vector import ReachBoomVectorEnv
 from tests.conftest import BUDGET
 
-SCALAR_KEYS = ("clipped", "violation", "out_of_range", "is_success", "cost_state", "cost_input", "distance")
+def _compare(env_id: str, n: int, steps: int, seed: int, exact: bool = True, **kwargs: Any) -> tuple[int, int]:
+    """Step a vector env and n single envs with the same actions; assert equality.
 
-
-def _compare(env_id: str, n: int, steps: int, seed: int, exact: bool = True, **kwargs: Any) -> int:
-    """Step a vector env and n single envs with the same actions; assert equality; return resets seen.
+    Returns (resets seen, steps with a stop in contact or a motor saturated).
 
     ``exact``: bit-equal (the accel model: same closed form, same order of operations); else equal to
     round-off (torque models: the single env's backend integrates in Python floats, the batch in numpy).
@@ -45,7 +44,7 @@ def _compare(env_id: str, n: int, steps: int, seed: int, exact: bool = True, **k
     rng = np.random.default_rng(seed)
     high = venv.single_action_space.high
     done = [False] * n
-    resets = 0
+    resets = limited = 0
     for _ in range(steps):
         a = rng.uniform(-1.3, 1.3, (n, 3)) * high
         obs, rew, term, trunc, info = venv.step(a)
@@ -62,26 +61,42 @@ def _compare(env_id: str, n: int, steps: int, seed: int, exact: bool = True, **k
             assert (term[i], trunc[i]) == (te, tr)
             for key in ("clipped", "violation", "out_of_range", "is_success"):
                 assert info[key][i] == inf[key], key
+            np.testing.assert_array_equal(info["contact"][i], inf["contact"])
+            assert info["contact"].dtype == inf["contact"].dtype == np.int8
+            limited += bool(inf["contact"].any()) or inf["constraints"]["speed_demand_d3"] > 0
             for key in ("cost_state", "cost_input", "distance", "applied_action", "requested_action", "p_ee"):
                 same(info[key][i], inf[key])
                 assert info["_" + key][i]
+            assert set(info["constraints"]) >= set(inf["constraints"])
             for name, value in inf["constraints"].items():
                 same(info["constraints"][name][i], value)
-    return resets
+    return resets, limited
 
 
-def test_vector_equals_single_envs_accel() -> None:
+def test_vector_equals_single_envs_accel_ideal() -> None:
     steps = 300 if BUDGET == "small" else 1500
-    assert _compare("ReachBoom-v0", 6, steps, seed=11) > 10  # episodes ended and autoreset
+    resets, _ = _compare("ReachBoom-v0", 6, steps, seed=11, plant="ideal")
+    assert resets > 10  # episodes ended (out of range) and autoreset
 
 
-def test_vector_equals_single_envs_torque() -> None:
-    assert _compare("ReachBoomTorque-v0", 4, 60 if BUDGET == "small" else 300, seed=2, exact=False) >= 1
+def test_vector_equals_single_envs_accel_motor() -> None:
+    # Random actions drive the joints into the stops and the boom into its speed cap; 50-step episodes.
+    steps = 300 if BUDGET == "small" else 1500
+    resets, limited = _compare("ReachBoom-v0", 6, steps, seed=11, max_episode_steps=50)
+    assert resets > 10 and limited > 100
+
+
+@pytest.mark.parametrize("plant", ["motor", "ideal"])
+def test_vector_equals_single_envs_torque(plant: str) -> None:
+    steps = 60 if BUDGET == "small" else 300
+    resets, limited = _compare("ReachBoomTorque-v0", 4, steps, seed=2, exact=False, plant=plant)
+    assert (resets >= 1) if plant == "ideal" else limited > 10
 
 
 def test_vector_equals_single_envs_short_episodes_dense() -> None:
     # 100-step episodes: only some of the box is reachable in 6 s, so goals are rejection sampled.
-    assert _compare("ReachBoom-v0", 4, 240, seed=5, max_episode_steps=100, reward="dense") >= 8
+    resets, _ = _compare("ReachBoom-v0", 4, 240, seed=5, max_episode_steps=100, reward="dense", plant="ideal")
+    assert resets >= 8
 
 
 def test_metadata_and_spaces() -> None:
