@@ -54,10 +54,18 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
     y axis) holding a deployable boom of length d3 (Chen et al., "Robust and Safe Trajectory Planning
     for an Extendable Boom Manipulator", §3). Starting retracted at [0, 0, 0.05] m, the end effector
     must reach a goal point and stop there. ``ReachBoom-v0`` uses the paper's §5 acceleration model
-    (the action is the joint acceleration, RK4 is exact), ``dt = 0.1`` s and the paper's "moderate"
-    limits; ``ReachBoomTorque-v0`` commands joint torques and the boom force of the ``lagrangian``
-    model (gravity, Coriolis and armature included) within the XL430 limits. The physics runs in a
-    backend (simulator or Dynamixel hardware) that the env is handed and never inspects.
+    (the action is the joint acceleration, integrated exactly), ``dt = 0.1`` s and the paper's
+    "moderate" limits; ``ReachBoomTorque-v0`` commands joint torques and the boom force of the
+    ``lagrangian`` model (gravity, Coriolis and armature included) within the XL430 limits. The physics
+    runs in a backend (simulator or Dynamixel hardware) that the env is handed and never inspects.
+
+    The default plant (``plant="motor"``) moves as the XL430s in velocity mode can: joint speeds
+    saturate at ``params.qd_saturation`` (6.39 rad/s on the gimbals, 0.17 m/s on the deployer; a joint
+    that reaches its cap mid-period coasts at it) and the joint ranges are hard stops (the position is
+    held, the velocity into the stop removed, the contact reported in ``info["contact"]``); a contact
+    never ends an episode. ``plant="ideal"`` is the paper's §5 plant: q̈ = u (or the torque model)
+    without a speed cap, and leaving the joint range ends the episode (the paper reproduction uses
+    it). See :mod:`reachboom_gym.model.plant`.
 
     ## Action Space
 
@@ -88,8 +96,9 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
     | 12-14 | end-effector position p_ee               | -(d_max + m)       | d_max + m         | m          |
 
     The joint range is theta1 in [-pi, pi], theta2 in [-pi/2, pi/2], d3 in [0.05, 2.0] m; m is a
-    margin covering the one step an episode can end outside it, and v_b a conservative speed bound
-    (:func:`task.state_bounds`; the float32 action bounds are u_max rounded down).
+    margin covering the one step an ``ideal``-plant episode can end outside it (the ``motor`` plant's
+    stops keep q inside), and v_b a conservative speed bound (:func:`task.state_bounds`; the float32
+    action bounds are u_max rounded down).
 
     ## Rewards
 
@@ -100,23 +109,32 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
     - ``dense``: r = -|p_ee - p_goal| - 0.01 * mean_i (u_i / u_max_i)^2 (m and a small effort term).
     - ``sparse``: r = 0 on success, else -1.
 
-    On the step that leaves the joint range the reward is multiplied by (1 + max_episode_steps), so ending
-    an episode early never beats staying: it costs as if that step repeated for a whole episode.
+    Under ``plant="ideal"``, on the step that leaves the joint range the reward is multiplied by
+    (1 + max_episode_steps), so ending an episode early never beats staying: it costs as if that step
+    repeated for a whole episode. The ``motor`` plant ends nothing early and has no such factor.
 
     ## Starting State
 
     At rest, retracted: q = [0, 0, 0.05] (p_ee = [0, 0, 0.05] m), or ``options["init"]`` (xyz, m, IK
-    inside) / ``options["init_q"]`` (joints). The goal is ``options["goal"]`` / ``options["goal_q"]`` or
-    sampled (seeded) from the goal region (:class:`~reachboom_gym.envs.task.GoalRegion`): q_goal uniform
-    in theta1 in [-1, 1] rad, theta2 in [-1.2, 0.6] rad, d3 in [0.3, 1.8] m, kept if every joint can get
-    there from rest and stop within 60 % of the episode under the moderate limits and the joint speed
-    limits, and (torque models) gravity there needs at most 70 % of each actuator limit to hold.
-    Unreachable or out-of-range options raise ``ValueError`` and leave the env as it was.
+    inside) / ``options["init_q"]`` (joints). The retracted start sits on the boom's lower stop d_min:
+    under the ``motor`` plant a first action that retracts (or gravity, on the torque models) presses
+    the boom into the stop, which holds it, so no first action ends the episode; under ``ideal`` about
+    half of all random first actions leave the range. The goal is ``options["goal"]`` /
+    ``options["goal_q"]`` or sampled (seeded) from the goal region
+    (:class:`~reachboom_gym.envs.task.GoalRegion`): q_goal uniform in theta1 in [-1, 1] rad, theta2 in
+    [-1.2, 0.6] rad, d3 in [0.3, 1.8] m, kept if every joint can get there from rest and stop within
+    60 % of the episode under the moderate limits and the joint speed limits, and (torque models)
+    gravity there needs at most 70 % of each actuator limit to hold. Unreachable or out-of-range
+    options, and on the torque models a goal whose holding torque |G_j(q_goal)| exceeds an actuator
+    limit (the XL430 stall torque; :func:`~reachboom_gym.model.safety.is_holdable`), raise ``ValueError``
+    naming the joint, the torque needed and the limit, and leave the env as it was.
 
     ## Episode End
 
     - Termination: success (|p_ee - p_goal| <= ``goal_tolerance`` (0.03 m) and end-effector speed <=
-      ``speed_tolerance`` (0.05 m/s)), or a joint leaves its range.
+      ``speed_tolerance`` (0.05 m/s)); under ``plant="ideal"`` also a joint leaving its range. A joint
+      stop in contact (``motor``) never terminates: it is reported in ``info`` and counts as a
+      violation.
     - Truncation: ``max_episode_steps`` (200 steps = 20 s) through Gymnasium's ``TimeLimit``.
 
     ## Info
@@ -130,23 +148,36 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
     | ``clipped``        | bool, the request exceeded the limits                                 |
     | ``constraints``    | dict name -> float, g <= 0 is safe (:data:`task.CONSTRAINT_NAMES`):   |
     |                    | ``action_<j>`` |u|/u_max - 1 (applied), ``lower_<j>`` q_min - q,       |
-    |                    | ``upper_<j>`` q - q_max, ``speed_<j>`` |qd|/qd_max - 1                  |
-    | ``violation``      | bool, some constraint value > 0                                       |
-    | ``out_of_range``   | bool, a joint left its range (the episode terminates)                 |
+    |                    | ``upper_<j>`` q - q_max, ``speed_<j>`` |qd|/qd_max - 1,                |
+    |                    | ``speed_demand_<j>`` |qd_demand|/qd_max - 1: the speed the command     |
+    |                    | asks for (accel: qd + u dt from the speed before the step; torque:    |
+    |                    | the unsaturated speed the simulator reports, else the measured one)   |
+    | ``violation``      | bool, some constraint value > 0, or a stop in contact                 |
+    | ``out_of_range``   | bool, a joint is beyond its range (``ideal``: the episode terminates) |
     | ``cost_state``     | float, e^T Q e                                                        |
     | ``cost_input``     | float, u^T R u                                                        |
     | ``p_ee``           | (3,) float64, end-effector position, m                                |
     | ``distance``       | float, |p_ee - p_goal|, m                                              |
     | ``is_success``     | bool, the success condition above                                     |
-    | ``backend``        | dict, what the backend reported for this step                         |
+    | ``contact``        | (3,) int8, -1/+1 where the lower/upper joint stop acted this step     |
+    |                    | (``motor`` simulator: it held the joint or removed a velocity into    |
+    |                    | it; resting on a stop is 0), else 0; from a backend that reports none |
+    |                    | it is read off the state (-1/+1 below/above the range)                |
+    | ``backend``        | dict, what the backend reported for this step (the simulator:        |
+    |                    | ``contact``, and ``qd_demand`` for the torque models)                 |
 
     ## Arguments
 
-    ``gym.make("ReachBoom-v0", dynamics="accel", gravity=None, actuator_limits=None, dt=0.1,
-    substeps=None, max_episode_steps=200, goal_region=None, goal_tolerance=0.03, speed_tolerance=0.05,
-    reward="paper", params=None, backend=None, render_mode=None)``
+    ``gym.make("ReachBoom-v0", dynamics="accel", plant="motor", gravity=None, actuator_limits=None,
+    dt=0.1, substeps=None, max_episode_steps=200, goal_region=None, goal_tolerance=0.03,
+    speed_tolerance=0.05, reward="paper", params=None, backend=None, render_mode=None)``
 
     - ``dynamics``: ``"accel"``, ``"paper"`` or ``"lagrangian"``.
+    - ``plant``: ``"motor"`` (default: speed saturation at ``params.qd_saturation``, hard joint stops,
+      contact never ends an episode) or ``"ideal"`` (the paper's §5 plant: no cap, leaving the range
+      ends the episode). Anything else raises ``ValueError`` naming the accepted values. It sets the
+      default simulator's plant and the episode-end rule; a backend that declares another ``plant``
+      raises ``ValueError``.
     - ``gravity``: preset (``"earth"``, ``"mars"``, ``"moon"``, ``"zero"``) or m/s^2; None keeps
       ``params.gravity`` (Earth).
     - ``actuator_limits``: ``"strict"``/``"moderate"``/``"lenient"`` (accel model: 0.025/0.075/0.25
@@ -161,7 +192,8 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
       vector env to change both.
     - ``goal_region``: :class:`~reachboom_gym.envs.task.GoalRegion` or a dict of its fields.
     - ``goal_tolerance`` (m), ``speed_tolerance`` (m/s), ``reward`` (``paper``/``dense``/``sparse``).
-    - ``params``: :class:`~reachboom_gym.model.BoomParams` of the task (and default simulator).
+    - ``params``: :class:`~reachboom_gym.model.BoomParams` of the task (and default simulator;
+      ``qd_saturation`` is what the ``motor`` plant's joints can do, ``qd_max`` the safety limit).
     - ``backend``: None (a ``SimBackend`` from the config), a ``Backend``, or ``factory(config) ->
       Backend``. Its ``dt`` and ``model`` must match the config (``ValueError``); ``close()`` closes it.
 
@@ -169,7 +201,8 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
 
     ## Version History
 
-    - v0: initial version.
+    - v0: initial version; the ``motor`` plant (speed saturation, hard stops, ``contact`` and
+      ``speed_demand``) became the default, the paper's plant is ``plant="ideal"``.
 
     Example:
         >>> import gymnasium as gym

@@ -28,8 +28,10 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
 
     Made by ``gym.make_vec("ReachBoom-v0", num_envs=N, vectorization_mode="vector_entry_point")`` (or
     ``"ReachBoomTorque-v0"``). Every keyword argument of :class:`~reachboom_gym.envs.ReachBoomEnv` is
-    accepted (``render_mode`` only as None), plus ``num_envs``; the backend must step ``num_envs``
-    plants (``backend.num_envs``); the default is one batched ``SimBackend``.
+    accepted (``plant`` included; ``render_mode`` only as None), plus ``num_envs``; the backend must
+    step ``num_envs`` plants (``backend.num_envs``); the default is one batched ``SimBackend`` of the
+    config's plant. The step's terms are :func:`reachboom_gym.envs.terms.step_terms`, the function the
+    single env runs on floats, here on (N,) rows.
 
     Observations (N, 15) float32, actions (N, 3), rewards, ``terminated`` and ``truncated`` (N,) are
     those of the single env (the episode is truncated after ``max_episode_steps``). Seeding:
@@ -40,7 +42,8 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
     sub-env ends resets it, ignores its action and returns its first observation with reward 0 and
     ``terminated = truncated = False``. ``info`` holds the single env's keys as arrays over the envs,
     each with its ``_key`` mask (all True: every key is present every step), ``constraints`` as a dict
-    of (N,) arrays; on a reset step a sub-env's entries are its reset info (zero actions).
+    of (N,) arrays, ``contact`` as (N, 3) int8; on a reset step a sub-env's entries are its reset info
+    (zero actions).
 
     Reset options: ``init``/``goal`` (xyz, m) or ``init_q``/``goal_q`` (joints), each (3,) for all envs
     or (N, 3) per env.
