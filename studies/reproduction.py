@@ -413,13 +413,15 @@ def _fixed_horizon_env(u_max: Sequence[float], settings: PaperSettings, steps: i
     """ReachBoom-v0 with the given limits that runs ``steps`` steps whatever happens (no success stop).
 
     The paper compares trajectories over the whole 10 s window, so the success condition is made
-    unreachable (1e-9 m / 1e-9 m/s) and a ``TimeLimit`` ends the episode.
+    unreachable (1e-9 m / 1e-9 m/s) and a ``TimeLimit`` ends the episode. The plant is the paper's
+    §5 one, asked for explicitly (``plant="ideal"``: no speed saturation, no joint stops).
     """
     from gymnasium.wrappers import TimeLimit
 
     from reachboom_gym.envs.reach_boom import ReachBoomEnv
 
     env = ReachBoomEnv(
+        plant="ideal",
         actuator_limits=tuple(u_max),
         dt=settings.dt,
         goal_tolerance=1e-9,
@@ -587,6 +589,7 @@ def run_hardware_replay(
                 port=emu.port,
                 log_path=log_path,
                 dt=s.dt,
+                plant="ideal",  # the paper's episode rule: leaving the range ends the replay
                 actuator_limits=ACTUATOR_LIMIT_PRESETS[s.rock_level],
                 goal_tolerance=1e-9,
                 speed_tolerance=1e-9,

@@ -148,9 +148,9 @@ class SimBackend(Backend):
             self._state = x
             return x.copy(), {}
         if self._motor:
-            x, contact, demand = motor_step(self._state, u, self.dt, self.params, self.model, self.substeps)
-            self._state = x
-            return x.copy(), {"contact": contact, "qd_demand": demand}
+            xm, cm, dm = motor_step(self._state, u, self.dt, self.params, self.model, self.substeps)
+            self._state = xm
+            return xm.copy(), {"contact": cm, "qd_demand": dm}
         self._state = discrete_step(self._state, u, self.dt, self.params, self.model, self.substeps)
         return self._state.copy(), {}
 
@@ -189,6 +189,7 @@ class SimBackend(Backend):
         assert x is not None
         out = self._step_batch(u)  # validates u; self._batch is now the unsaturated step
         xt = self._batch
+        assert xt is not None
         cap, neg_cap, lo, hi = self._cols
         q, v = xt[:3], xt[3:]
         over = (v > cap) | (v < neg_cap)

@@ -12,14 +12,17 @@ come from an ops object, :data:`FLOAT_OPS` or :data:`ARRAY_OPS`.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 from reachboom_gym.config import EnvConfig
 
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
+#: What :func:`step_terms` takes per quantity: Python floats (one env) or rows of an array (N envs).
+Rows = Sequence[Any] | NDArray[np.float64]
 
 #: Joint names used in constraint names.
 JOINT_NAMES = ("theta1", "theta2", "d3")
@@ -72,7 +75,7 @@ class TaskConstants(NamedTuple):
         """The constants of ``config``."""
         p = config.params
 
-        def floats(v: Sequence[float]) -> Any:
+        def floats(v: Iterable[float]) -> Any:
             return tuple(float(a) for a in v)
 
         return cls(
@@ -165,7 +168,16 @@ class FloatOps:
 
     @staticmethod
     def slow_near(
-        near: bool, q2: float, v0: float, v1: float, v2: float, c1: float, s1: float, c2: float, s2: float, tol: float
+        near: bool,
+        q2: float,
+        v0: float,
+        v1: float,
+        v2: float,
+        c1: float,
+        s1: float,
+        c2: float,
+        s2: float,
+        tol: float,
     ) -> bool:
         """``near`` and the end-effector speed <= ``tol`` (computed only when near)."""
         return near and ee_speed(q2, v0, v1, v2, c1, s1, c2, s2) <= tol
@@ -193,7 +205,9 @@ class ArrayOps:
         return m > 0.0
 
     @staticmethod
-    def slow_near(near: Any, q2: Any, v0: Any, v1: Any, v2: Any, c1: Any, s1: Any, c2: Any, s2: Any, tol: float) -> Any:
+    def slow_near(
+        near: Any, q2: Any, v0: Any, v1: Any, v2: Any, c1: Any, s1: Any, c2: Any, s2: Any, tol: float
+    ) -> Any:
         """Per env: ``near`` and the end-effector speed <= ``tol`` (computed where near)."""
         out = near.copy()
         if out.any():
@@ -214,10 +228,10 @@ _new_terms = tuple.__new__
 
 
 def step_terms(
-    x: Sequence[Any],
-    goal: Sequence[Any],
-    u: Sequence[Any],
-    qd_demand: Sequence[Any],
+    x: Rows,
+    goal: Rows,
+    u: Rows,
+    qd_demand: Rows,
     touching: Any,
     k: TaskConstants,
     ops: Any,
@@ -260,25 +274,37 @@ def step_terms(
     )
     cost_input = R[0] * (u0 * u0) + R[1] * (u1 * u1) + R[2] * (u2 * u2)
     lo, hi, um, vm = k.q_min, k.q_max, k.u_max, k.qd_max
+    bounds = (lo[0] - q0, lo[1] - q1, lo[2] - q2, q0 - hi[0], q1 - hi[1], q2 - hi[2])
+    limits = (
+        abs(u0) / um[0] - 1.0,
+        abs(u1) / um[1] - 1.0,
+        abs(u2) / um[2] - 1.0,
+        abs(v0) / vm[0] - 1.0,
+        abs(v1) / vm[1] - 1.0,
+        abs(v2) / vm[2] - 1.0,
+        abs(d0) / vm[0] - 1.0,
+        abs(d1) / vm[1] - 1.0,
+        abs(d2) / vm[2] - 1.0,
+    )
     cons = {
-        "action_theta1": abs(u0) / um[0] - 1.0,
-        "action_theta2": abs(u1) / um[1] - 1.0,
-        "action_d3": abs(u2) / um[2] - 1.0,
-        "lower_theta1": lo[0] - q0,
-        "lower_theta2": lo[1] - q1,
-        "lower_d3": lo[2] - q2,
-        "upper_theta1": q0 - hi[0],
-        "upper_theta2": q1 - hi[1],
-        "upper_d3": q2 - hi[2],
-        "speed_theta1": abs(v0) / vm[0] - 1.0,
-        "speed_theta2": abs(v1) / vm[1] - 1.0,
-        "speed_d3": abs(v2) / vm[2] - 1.0,
-        "speed_demand_theta1": abs(d0) / vm[0] - 1.0,
-        "speed_demand_theta2": abs(d1) / vm[1] - 1.0,
-        "speed_demand_d3": abs(d2) / vm[2] - 1.0,
+        "action_theta1": limits[0],
+        "action_theta2": limits[1],
+        "action_d3": limits[2],
+        "lower_theta1": bounds[0],
+        "lower_theta2": bounds[1],
+        "lower_d3": bounds[2],
+        "upper_theta1": bounds[3],
+        "upper_theta2": bounds[4],
+        "upper_d3": bounds[5],
+        "speed_theta1": limits[3],
+        "speed_theta2": limits[4],
+        "speed_d3": limits[5],
+        "speed_demand_theta1": limits[6],
+        "speed_demand_theta2": limits[7],
+        "speed_demand_d3": limits[8],
     }
-    out_of_range = (q0 < lo[0]) | (q1 < lo[1]) | (q2 < lo[2]) | (q0 > hi[0]) | (q1 > hi[1]) | (q2 > hi[2])
-    violation = ops.any_positive(cons.values()) | touching
+    out_of_range = ops.any_positive(bounds)  # q_min - q > 0 exactly when q < q_min (finite floats)
+    violation = out_of_range | ops.any_positive(limits) | touching
     kind = k.reward_kind
     if kind == 0:
         reward = -(cost_state + cost_input)
@@ -293,7 +319,18 @@ def step_terms(
         terminated = success | out_of_range
     else:
         terminated = success
-    return _new_terms(  # type: ignore[no-any-return]
+    return _new_terms(
         StepTerms,
-        ((px, py, pz), distance, success, cost_state, cost_input, cons, out_of_range, violation, reward, terminated),
+        (
+            (px, py, pz),
+            distance,
+            success,
+            cost_state,
+            cost_input,
+            cons,
+            out_of_range,
+            violation,
+            reward,
+            terminated,
+        ),
     )

@@ -162,7 +162,7 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
         return self._contact_of(xt)
 
     def _contact_of(self, xt: FloatArray) -> NDArray[np.int8]:
-        """Contact (N, 3) int8 read off states (6, N): -1/+1 below/above the joint range (as the single env)."""
+        """Contact (N, 3) int8 read off states (6, N): -1/+1 below/above the joint range (as one env)."""
         q = xt[0:3]
         return ((q > self._qmax_col).astype(np.int8) - (q < self._qmin_col).astype(np.int8)).T.copy()
 
@@ -221,13 +221,12 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
             clipped[resets] = False
         prev_v = self._xt[3:6]
         x, binfo = self.backend.step(app_t.T)
-        contact = binfo.get("contact")
+        reported = binfo.get("contact")
         if resets.size:
             x = self._autoreset_rows(resets, np.asarray(x, dtype=np.float64))
         xt = np.ascontiguousarray(np.asarray(x, dtype=np.float64).T)
         self._xt = xt
-        if contact is None:
-            contact = self._contact_of(xt)
+        contact: NDArray[np.int8] = self._contact_of(xt) if reported is None else reported
         if self._accel:  # what the command asks of the joint speeds: qd + u dt
             demand = app_t * self.config.dt
             demand += prev_v
@@ -235,7 +234,7 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
             qd = binfo.get("qd_demand")
             demand = xt[3:6] if qd is None else np.array(qd, dtype=np.float64).T
         if resets.size:
-            contact = contact.copy() if contact is binfo.get("contact") else contact
+            contact = contact.copy() if contact is reported else contact
             contact[resets] = self._reset_contact(xt)[resets]
             demand = np.array(demand)
             demand[:, resets] = xt[3:6, resets]

@@ -204,7 +204,9 @@ class MotorFloats:
         self._hi = tuple(float(c) for c in params.q_max)
         self._k: TorqueConstants | None = None if self.model == "accel" else torque_constants(params, model)
 
-    def accel(self, x: list[float], u: tuple[float, float, float]) -> tuple[list[float], tuple[int, int, int] | None]:
+    def accel(
+        self, x: list[float], u: tuple[float, float, float]
+    ) -> tuple[list[float], tuple[int, int, int] | None]:
         """One ``accel`` period: (next state as 6 floats, contact per joint or None when no stop acted)."""
         dt, h, cap, lo, hi = self.dt, self._h, self._cap, self._lo, self._hi
         q0, q1, q2, v0, v1, v2 = x

@@ -78,11 +78,15 @@ def test_ideal_plant_is_the_old_step() -> None:
         _, reward, terminated, _, info = env.step(a)
         np.testing.assert_array_equal(env.state, discrete_step(x0, a, 0.1, env.config.params))
         q = env.state[:3]
-        oor = bool(np.any(q < np.asarray(env.config.params.q_min)) or np.any(q > np.asarray(env.config.params.q_max)))
+        oor = bool(
+            np.any(q < np.asarray(env.config.params.q_min)) or np.any(q > np.asarray(env.config.params.q_max))
+        )
         assert info["out_of_range"] == oor and (terminated or not oor)
         base = -(info["cost_state"] + info["cost_input"])
         assert reward == pytest.approx(base * (201 if oor else 1), rel=1e-12)
-        np.testing.assert_array_equal(info["contact"], (q > env.config.params.q_max).astype(int) - (q < env.config.params.q_min))
+        np.testing.assert_array_equal(
+            info["contact"], (q > env.config.params.q_max).astype(int) - (q < env.config.params.q_min)
+        )
         assert info["constraints"]["speed_demand_d3"] == info["constraints"]["speed_d3"]
         if terminated:
             ended += 1

@@ -15,7 +15,10 @@ from reachboom_gym.envs import ReachBoomEnv
 from reachboom_gym.envs.vector import ReachBoomVectorEnv
 from tests.conftest import BUDGET
 
-def _compare(env_id: str, n: int, steps: int, seed: int, exact: bool = True, **kwargs: Any) -> tuple[int, int]:
+
+def _compare(
+    env_id: str, n: int, steps: int, seed: int, exact: bool = True, **kwargs: Any
+) -> tuple[int, int]:
     """Step a vector env and n single envs with the same actions; assert equality.
 
     Returns (resets seen, steps with a stop in contact or a motor saturated).

@@ -38,7 +38,9 @@ def test_plant_names() -> None:
 
 def test_default_saturation_is_the_xl430s() -> None:
     assert P.qd_saturation[0] == P.qd_saturation[1] == pytest.approx(61 * 2 * np.pi / 60)
-    assert P.qd_saturation[2] == pytest.approx(P.qd_max[2]) and P.qd_saturation[2] == pytest.approx(0.1716, abs=1e-4)
+    assert P.qd_saturation[2] == pytest.approx(P.qd_max[2]) and P.qd_saturation[2] == pytest.approx(
+        0.1716, abs=1e-4
+    )
     with pytest.raises(ValueError):
         BoomParams(qd_saturation=(1.0, 0.0, 0.1))
 
@@ -137,7 +139,9 @@ def test_float_fast_paths_equal_motor_step(model: str) -> None:
     scale = np.asarray(p.torque_max) if model != "accel" else np.array([2.0, 2.0, 2.0])
     seen = 0
     for _ in range(300):
-        x = np.concatenate((rng.uniform(p.q_min, p.q_max), rng.uniform(-1, 1, 3) * np.asarray(p.qd_saturation)))
+        x = np.concatenate(
+            (rng.uniform(p.q_min, p.q_max), rng.uniform(-1, 1, 3) * np.asarray(p.qd_saturation))
+        )
         if rng.random() < 0.4:
             x[2] = p.d_min
         u = rng.uniform(-1, 1, 3) * scale
@@ -192,6 +196,8 @@ def test_motor_reset_clamps_into_the_range_and_the_caps() -> None:
     np.testing.assert_allclose(x, [np.pi, 0.0, 0.05, P.qd_saturation[0], 0.0, -P.qd_saturation[2]])
     np.testing.assert_array_equal(b.state, x)
     ideal = SimBackend(plant="ideal")
-    np.testing.assert_array_equal(ideal.reset(np.array([4.0, 0.0, 0.01, 9.0, 0.0, -1.0])), [4, 0, 0.01, 9, 0, -1])
+    np.testing.assert_array_equal(
+        ideal.reset(np.array([4.0, 0.0, 0.01, 9.0, 0.0, -1.0])), [4, 0, 0.01, 9, 0, -1]
+    )
     with pytest.raises(ValueError, match="accepted"):
         SimBackend(plant="perfect")
