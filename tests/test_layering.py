@@ -17,14 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: package (path prefix under the repo root) -> top-level names it must never import.
 FORBIDDEN: dict[str, set[str]] = {
     "reachboom_gym/model": {
-        "gymnasium",
-        "cvxpy",
-        "torch",
-        "stable_baselines3",
-        "policies",
-        "studies",
-        "scripts",
-        "tests",
+        "gymnasium", "cvxpy", "torch", "stable_baselines3", "policies", "studies", "scripts", "tests"
     },
     "reachboom_gym": {"policies", "studies", "scripts", "tests"},
     "policies": {"studies", "scripts", "tests"},
