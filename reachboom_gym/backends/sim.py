@@ -108,7 +108,7 @@ class SimBackend(Backend):
         def col(v: FloatArray) -> FloatArray:
             return np.ascontiguousarray(np.broadcast_to(v[:, None], (3, n)))
 
-        self._cols = (col(self._cap), col(-self._cap), col(self._q_lo), col(self._q_hi))
+        self._cols = (col(self._cap), col(self._q_lo), col(self._q_hi))
 
     def step(self, u: FloatArray) -> tuple[FloatArray, dict[str, Any]]:
         if self._fast:
@@ -190,25 +190,25 @@ class SimBackend(Backend):
         out = self._step_batch(u)  # validates u; self._batch is now the unsaturated step
         xt = self._batch
         assert xt is not None
-        cap, neg_cap, lo, hi = self._cols
+        cap, lo, hi = self._cols
         q, v = xt[:3], xt[3:]
-        over = (v > cap) | (v < neg_cap)
-        if over.any():  # exact: coast at the cap from the moment it is reached
-            j, i = np.nonzero(over)
-            c = np.copysign(cap[j, i], v[j, i])
-            a = u[i, j]
-            v0 = x[3 + j, i]
-            q[j, i] = x[j, i] + self.dt * c - (c - v0) ** 2 / (2.0 * a)
-            v[j, i] = c
-        contact = np.zeros((xt.shape[1], 3), dtype=np.int8)
-        touch_lo = q <= lo
-        touch_hi = q >= hi
-        if touch_lo.any() or touch_hi.any():
-            below = touch_lo & ((q < lo) | (v < 0.0))
-            above = touch_hi & ((q > hi) | (v > 0.0))
-            np.clip(q, lo, hi, out=q)
-            v[(below & (v < 0.0)) | (above & (v > 0.0))] = 0.0
-            ct = contact.T
-            ct[above] = 1
-            ct[below] = -1
+        n = xt.shape[1]
+        # Flat views (rows are contiguous): flat fancy indexing of the few affected entries is faster.
+        qf, vf, xf = q.reshape(-1), v.reshape(-1), x.reshape(-1)
+        over = np.flatnonzero(np.abs(v) > cap)
+        if over.size:  # exact: coast at the cap from the moment it is reached
+            c = np.copysign(cap.reshape(-1)[over], vf[over])
+            v0 = xf[3 * n + over]
+            qf[over] = xf[over] + self.dt * c - (c - v0) ** 2 / (2.0 * u.T.reshape(-1)[over])
+            vf[over] = c
+        ct = np.zeros((3, n), dtype=np.int8)  # contact rows; handed out as the (N, 3) view
+        ctf = ct.reshape(-1)
+        for k, bound, sign in ((np.flatnonzero(q <= lo), lo, -1), (np.flatnonzero(q >= hi), hi, 1)):
+            if k.size:  # at or through a stop: those joints only
+                qq, vv, b = qf[k], vf[k], bound.reshape(-1)[k]
+                into = vv * sign > 0.0
+                qf[k] = b
+                vf[k] = np.where(into, 0.0, vv)
+                ctf[k[(qq != b) | into]] = sign
+        contact = ct.T
         return out, {"contact": contact}

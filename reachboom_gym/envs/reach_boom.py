@@ -327,8 +327,9 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
         For backends that report none (hardware, plants without stops); the ``motor`` simulator reports
         the stops' action itself (``info["backend"]["contact"]``).
         """
-        lo, hi = self._qmin, self._qmax
-        return np.array([(x[j] > hi[j]) - (x[j] < lo[j]) for j in range(3)], dtype=np.int8)
+        (l0, l1, l2), (h0, h1, h2) = self._qmin, self._qmax
+        q0, q1, q2 = x[0], x[1], x[2]
+        return np.array(((q0 > h0) - (q0 < l0), (q1 > h1) - (q1 < l1), (q2 > h2) - (q2 < l2)), dtype=np.int8)
 
     # ------------------------------------------------------------------------------------------ step
     def step(
@@ -395,7 +396,7 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
                 self._goal,
                 u,
                 demand,
-                bool(contact[0] or contact[1] or contact[2]),
+                any(contact.tolist()),
                 self._k,
                 FLOAT_OPS,
             )

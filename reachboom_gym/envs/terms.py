@@ -254,6 +254,7 @@ def step_terms(
     g0, g1, g2, gx, gy, gz = goal
     u0, u1, u2 = u
     d0, d1, d2 = qd_demand
+    lo, hi, vm, um, iu, Q, R, kind, oor_factor, ideal, tol, speed_tol = k
     # End-effector position: the closed form of reachboom_gym.model.forward_kinematics.
     c1, s1, c2, s2 = ops.cos(q0), ops.sin(q0), ops.cos(q1), ops.sin(q1)
     px = q2 * (0.5 * (s2 * (c1 + 1.0) - c2 * (c1 - 1.0)))
@@ -261,9 +262,8 @@ def step_terms(
     pz = q2 * (0.5 * (c2 * (c1 + 1.0) - s2 * (c1 - 1.0)))
     ex, ey, ez = px - gx, py - gy, pz - gz
     distance = ops.sqrt(ex * ex + ey * ey + ez * ez)
-    success = ops.slow_near(distance <= k.goal_tolerance, q2, v0, v1, v2, c1, s1, c2, s2, k.speed_tolerance)
+    success = ops.slow_near(distance <= tol, q2, v0, v1, v2, c1, s1, c2, s2, speed_tol)
     e0, e1, e2 = q0 - g0, q1 - g1, q2 - g2
-    Q, R = k.Q, k.R
     cost_state = (
         Q[0] * (e0 * e0)
         + Q[1] * (e1 * e1)
@@ -273,49 +273,38 @@ def step_terms(
         + Q[5] * (v2 * v2)
     )
     cost_input = R[0] * (u0 * u0) + R[1] * (u1 * u1) + R[2] * (u2 * u2)
-    lo, hi, um, vm = k.q_min, k.q_max, k.u_max, k.qd_max
-    bounds = (lo[0] - q0, lo[1] - q1, lo[2] - q2, q0 - hi[0], q1 - hi[1], q2 - hi[2])
-    limits = (
-        abs(u0) / um[0] - 1.0,
-        abs(u1) / um[1] - 1.0,
-        abs(u2) / um[2] - 1.0,
-        abs(v0) / vm[0] - 1.0,
-        abs(v1) / vm[1] - 1.0,
-        abs(v2) / vm[2] - 1.0,
-        abs(d0) / vm[0] - 1.0,
-        abs(d1) / vm[1] - 1.0,
-        abs(d2) / vm[2] - 1.0,
-    )
+    b0, b1, b2, b3, b4, b5 = lo[0] - q0, lo[1] - q1, lo[2] - q2, q0 - hi[0], q1 - hi[1], q2 - hi[2]
+    a0, a1, a2 = abs(u0) / um[0] - 1.0, abs(u1) / um[1] - 1.0, abs(u2) / um[2] - 1.0
+    w0, w1, w2 = abs(v0) / vm[0] - 1.0, abs(v1) / vm[1] - 1.0, abs(v2) / vm[2] - 1.0
+    r0, r1, r2 = abs(d0) / vm[0] - 1.0, abs(d1) / vm[1] - 1.0, abs(d2) / vm[2] - 1.0
     cons = {
-        "action_theta1": limits[0],
-        "action_theta2": limits[1],
-        "action_d3": limits[2],
-        "lower_theta1": bounds[0],
-        "lower_theta2": bounds[1],
-        "lower_d3": bounds[2],
-        "upper_theta1": bounds[3],
-        "upper_theta2": bounds[4],
-        "upper_d3": bounds[5],
-        "speed_theta1": limits[3],
-        "speed_theta2": limits[4],
-        "speed_d3": limits[5],
-        "speed_demand_theta1": limits[6],
-        "speed_demand_theta2": limits[7],
-        "speed_demand_d3": limits[8],
+        "action_theta1": a0,
+        "action_theta2": a1,
+        "action_d3": a2,
+        "lower_theta1": b0,
+        "lower_theta2": b1,
+        "lower_d3": b2,
+        "upper_theta1": b3,
+        "upper_theta2": b4,
+        "upper_d3": b5,
+        "speed_theta1": w0,
+        "speed_theta2": w1,
+        "speed_d3": w2,
+        "speed_demand_theta1": r0,
+        "speed_demand_theta2": r1,
+        "speed_demand_d3": r2,
     }
-    out_of_range = ops.any_positive(bounds)  # q_min - q > 0 exactly when q < q_min (finite floats)
-    violation = out_of_range | ops.any_positive(limits) | touching
-    kind = k.reward_kind
+    out_of_range = ops.any_positive((b0, b1, b2, b3, b4, b5))  # q_min - q > 0 exactly when q < q_min
+    violation = out_of_range | ops.any_positive((a0, a1, a2, w0, w1, w2, r0, r1, r2)) | touching
     if kind == 0:
         reward = -(cost_state + cost_input)
     elif kind == 1:
-        iu = k.inv_u_max
-        a0, a1, a2 = u0 * iu[0], u1 * iu[1], u2 * iu[2]
-        reward = -distance - (0.01 / 3.0) * (a0 * a0 + a1 * a1 + a2 * a2)
+        n0, n1, n2 = u0 * iu[0], u1 * iu[1], u2 * iu[2]
+        reward = -distance - (0.01 / 3.0) * (n0 * n0 + n1 * n1 + n2 * n2)
     else:
         reward = success - 1.0  # 0 on success, else -1 (bools subtract as 0/1, floats or arrays)
-    if k.ideal:  # leaving the range ends the episode: it costs as if that step repeated to the end
-        reward = ops.scale_where(out_of_range, reward, k.oor_factor)
+    if ideal:  # leaving the range ends the episode: it costs as if that step repeated to the end
+        reward = ops.scale_where(out_of_range, reward, oor_factor)
         terminated = success | out_of_range
     else:
         terminated = success

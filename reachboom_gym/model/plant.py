@@ -213,19 +213,15 @@ class MotorFloats:
         u0, u1, u2 = u
         w0, w1, w2 = v0 + dt * u0, v1 + dt * u1, v2 + dt * u2
         p0, p1, p2 = q0 + dt * v0 + h * u0, q1 + dt * v1 + h * u1, q2 + dt * v2 + h * u2
-        if (
-            -cap[0] <= w0 <= cap[0]
-            and -cap[1] <= w1 <= cap[1]
-            and -cap[2] <= w2 <= cap[2]
-            and lo[0] < p0 < hi[0]
-            and lo[1] < p1 < hi[1]
-            and lo[2] < p2 < hi[2]
-        ):  # the common case: below the caps, inside the range (the speeds at the start are within the caps)
-            return [p0, p1, p2, w0, w1, w2], None
-        q0, v0, k0 = _joint_floats(q0, v0, u0, dt, h, cap[0], lo[0], hi[0])
-        q1, v1, k1 = _joint_floats(q1, v1, u1, dt, h, cap[1], lo[1], hi[1])
-        q2, v2, k2 = _joint_floats(q2, v2, u2, dt, h, cap[2], lo[2], hi[2])
-        return [q0, q1, q2, v0, v1, v2], (k0, k1, k2) if k0 or k1 or k2 else None
+        # The common case per joint: below its cap, inside its range (start speeds are within the caps).
+        k0 = k1 = k2 = 0
+        if not (-cap[0] <= w0 <= cap[0] and lo[0] < p0 < hi[0]):
+            p0, w0, k0 = _joint_floats(q0, v0, u0, dt, h, cap[0], lo[0], hi[0])
+        if not (-cap[1] <= w1 <= cap[1] and lo[1] < p1 < hi[1]):
+            p1, w1, k1 = _joint_floats(q1, v1, u1, dt, h, cap[1], lo[1], hi[1])
+        if not (-cap[2] <= w2 <= cap[2] and lo[2] < p2 < hi[2]):
+            p2, w2, k2 = _joint_floats(q2, v2, u2, dt, h, cap[2], lo[2], hi[2])
+        return [p0, p1, p2, w0, w1, w2], (k0, k1, k2) if k0 or k1 or k2 else None
 
     def torque(
         self, x: list[float], u: tuple[float, float, float]
