@@ -254,29 +254,38 @@ def step_terms(
     g0, g1, g2, gx, gy, gz = goal
     u0, u1, u2 = u
     d0, d1, d2 = qd_demand
-    lo, hi, vm, um, iu, Q, R, kind, oor_factor, ideal, tol, speed_tol = k
+    (
+        (l0, l1, l2),
+        (h0, h1, h2),
+        (vm0, vm1, vm2),
+        (um0, um1, um2),
+        iu,
+        (Q0, Q1, Q2, Q3, Q4, Q5),
+        (R0, R1, R2),
+        kind,
+        oor_factor,
+        ideal,
+        tol,
+        speed_tol,
+    ) = k
     # End-effector position: the closed form of reachboom_gym.model.forward_kinematics.
     c1, s1, c2, s2 = ops.cos(q0), ops.sin(q0), ops.cos(q1), ops.sin(q1)
-    px = q2 * (0.5 * (s2 * (c1 + 1.0) - c2 * (c1 - 1.0)))
+    ca, cb = c1 + 1.0, c1 - 1.0
+    px = q2 * (0.5 * (s2 * ca - c2 * cb))
     py = q2 * (-s1 * (c2 - s2) * _INV_SQRT2)
-    pz = q2 * (0.5 * (c2 * (c1 + 1.0) - s2 * (c1 - 1.0)))
+    pz = q2 * (0.5 * (c2 * ca - s2 * cb))
     ex, ey, ez = px - gx, py - gy, pz - gz
     distance = ops.sqrt(ex * ex + ey * ey + ez * ez)
     success = ops.slow_near(distance <= tol, q2, v0, v1, v2, c1, s1, c2, s2, speed_tol)
     e0, e1, e2 = q0 - g0, q1 - g1, q2 - g2
     cost_state = (
-        Q[0] * (e0 * e0)
-        + Q[1] * (e1 * e1)
-        + Q[2] * (e2 * e2)
-        + Q[3] * (v0 * v0)
-        + Q[4] * (v1 * v1)
-        + Q[5] * (v2 * v2)
+        Q0 * (e0 * e0) + Q1 * (e1 * e1) + Q2 * (e2 * e2) + Q3 * (v0 * v0) + Q4 * (v1 * v1) + Q5 * (v2 * v2)
     )
-    cost_input = R[0] * (u0 * u0) + R[1] * (u1 * u1) + R[2] * (u2 * u2)
-    b0, b1, b2, b3, b4, b5 = lo[0] - q0, lo[1] - q1, lo[2] - q2, q0 - hi[0], q1 - hi[1], q2 - hi[2]
-    a0, a1, a2 = abs(u0) / um[0] - 1.0, abs(u1) / um[1] - 1.0, abs(u2) / um[2] - 1.0
-    w0, w1, w2 = abs(v0) / vm[0] - 1.0, abs(v1) / vm[1] - 1.0, abs(v2) / vm[2] - 1.0
-    r0, r1, r2 = abs(d0) / vm[0] - 1.0, abs(d1) / vm[1] - 1.0, abs(d2) / vm[2] - 1.0
+    cost_input = R0 * (u0 * u0) + R1 * (u1 * u1) + R2 * (u2 * u2)
+    b0, b1, b2, b3, b4, b5 = l0 - q0, l1 - q1, l2 - q2, q0 - h0, q1 - h1, q2 - h2
+    a0, a1, a2 = abs(u0) / um0 - 1.0, abs(u1) / um1 - 1.0, abs(u2) / um2 - 1.0
+    w0, w1, w2 = abs(v0) / vm0 - 1.0, abs(v1) / vm1 - 1.0, abs(v2) / vm2 - 1.0
+    r0, r1, r2 = abs(d0) / vm0 - 1.0, abs(d1) / vm1 - 1.0, abs(d2) / vm2 - 1.0
     cons = {
         "action_theta1": a0,
         "action_theta2": a1,
