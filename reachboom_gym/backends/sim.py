@@ -202,13 +202,15 @@ class SimBackend(Backend):
             qf[over] = xf[over] + self.dt * c - (c - v0) ** 2 / (2.0 * u.T.reshape(-1)[over])
             vf[over] = c
         ct = np.zeros((3, n), dtype=np.int8)  # contact rows; handed out as the (N, 3) view
-        ctf = ct.reshape(-1)
-        for k, bound, sign in ((np.flatnonzero(q <= lo), lo, -1), (np.flatnonzero(q >= hi), hi, 1)):
-            if k.size:  # at or through a stop: those joints only
-                qq, vv, b = qf[k], vf[k], bound.reshape(-1)[k]
-                into = vv * sign > 0.0
-                qf[k] = b
-                vf[k] = np.where(into, 0.0, vv)
-                ctf[k[(qq != b) | into]] = sign
+        k = np.flatnonzero((q <= lo) | (q >= hi))
+        if k.size:  # at or through a stop: those joints only
+            qq, vv, b_lo, b_hi = qf[k], vf[k], lo.reshape(-1)[k], hi.reshape(-1)[k]
+            low = qq <= b_lo
+            b = np.where(low, b_lo, b_hi)
+            into = np.where(low, vv < 0.0, vv > 0.0)
+            qf[k] = b
+            vf[k] = np.where(into, 0.0, vv)
+            acted = (qq != b) | into
+            ct.reshape(-1)[k[acted]] = np.where(low[acted], -1, 1)
         contact = ct.T
         return out, {"contact": contact}

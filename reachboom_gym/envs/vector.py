@@ -280,9 +280,9 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
         # Observations: the (N, 15) float64 work rows (goal columns kept from reset) cast to float32.
         # Writing columns and casting once is ~4x faster than casting a (15, N) transpose.
         work = self._work
+        p = np.array(t.p_ee)  # (3, N)
         work[:, 0:6] = xt.T
-        p = work[:, 12:15]
-        p[:, 0], p[:, 1], p[:, 2] = t.p_ee
+        work[:, 12:15] = p.T
         obs = work.astype(np.float32)
         mask = np.ones(n, dtype=bool)
         cons = t.constraints
@@ -296,7 +296,7 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
             "out_of_range": t.out_of_range,
             "cost_state": t.cost_state,
             "cost_input": t.cost_input,
-            "p_ee": p.copy(),
+            "p_ee": p.T,
             "distance": t.distance,
             "is_success": t.success,
             "contact": contact,
