@@ -30,28 +30,34 @@ def test_env_rollout_matches_the_simulator(
 
     hw = gym.make("ReachBoom-v0", backend=factory)
     sim = gym.make("ReachBoom-v0")
+    ideal = gym.make("ReachBoom-v0", plant="ideal")
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, size=(12, 3)) * np.array([0.075, 0.075, 0.5])
     # keep the boom inside its range and below the deployer's 0.17 m/s speed limit
     actions[:, 2] = np.abs(actions[:, 2]) * 0.2
     o_hw, i_hw = hw.reset(seed=1, options=ROCK)
     o_sim, i_sim = sim.reset(seed=1, options=ROCK)
+    ideal.reset(seed=1, options=ROCK)
     assert o_hw.shape == o_sim.shape == (15,) and o_hw.dtype == np.float32
     assert np.allclose(o_hw, o_sim, atol=0.01)
     for a in actions:
         o_hw, r_hw, term_hw, trunc_hw, i_hw = hw.step(a)
         o_sim, r_sim, _, _, i_sim = sim.step(a)
+        ideal.step(a)
         assert hw.observation_space.contains(o_hw)
         assert np.isfinite(r_hw) and set(i_sim) <= set(i_hw)
         assert {"timing", "loads", "hardware_error"} <= set(i_hw["backend"])
     assert o_hw[:3] == pytest.approx(o_sim[:3], abs=0.03)
     assert r_hw == pytest.approx(r_sim, rel=0.2, abs=0.05)
-    # full boom acceleration: the hardware saturates at 0.17 m/s and falls behind (the paper's Fig. 10)
+    # full boom acceleration: the hardware saturates at 0.17 m/s (the paper's Fig. 10), and so does the
+    # default (motor) simulator; the paper's ideal plant runs ahead
     for _ in range(10):
         o_hw, *_ = hw.step(np.array([0.0, 0.0, 0.5]))
         o_sim, *_ = sim.step(np.array([0.0, 0.0, 0.5]))
-    assert o_hw[5] == pytest.approx(0.17, abs=0.01) and o_sim[5] > 0.5
-    assert o_sim[2] - o_hw[2] > 0.1
+        o_ideal, *_ = ideal.step(np.array([0.0, 0.0, 0.5]))
+    assert o_hw[5] == pytest.approx(0.17, abs=0.01) and o_sim[5] == pytest.approx(0.1716, abs=1e-4)
+    assert o_sim[2] == pytest.approx(o_hw[2], abs=0.03)
+    assert o_ideal[5] > 0.5 and o_ideal[2] - o_hw[2] > 0.1
     hw.close()
     assert emulator.torque_enabled() == [0, 0, 0] and made[0].closed
     sim.close()
