@@ -8,7 +8,6 @@ trust region; check stopping. Everything one call changes lives in a :class:`Pla
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -31,7 +30,7 @@ from policies.scp.subproblem import (
     model_value,
     slack_weights,
 )
-from reachboom_gym.envs.reach_boom import ee_speed, fk_floats
+from reachboom_gym.model import forward_kinematics, jacobian
 
 
 @dataclass
@@ -634,13 +633,11 @@ def _check_range(x0: FloatArray, problem: Problem) -> FloatArray:
 
 def _end_error(xs: FloatArray, x_goal: FloatArray) -> tuple[float, float]:
     """End-effector distance (m) of the final state of xs (N+1, 6) from x_goal (6,), and its speed (m/s)."""
-    t1, t2, d3, v1, v2, v3 = (float(v) for v in xs[-1])
-    if not all(math.isfinite(v) for v in (t1, t2, d3, v1, v2, v3)):
+    x_end = xs[-1]
+    if not np.all(np.isfinite(x_end)):
         return float("inf"), float("inf")
-    px, py, pz, c1, s1, c2, s2 = fk_floats(t1, t2, d3)
-    gx, gy, gz = fk_floats(float(x_goal[0]), float(x_goal[1]), float(x_goal[2]))[:3]
-    err = math.sqrt((px - gx) ** 2 + (py - gy) ** 2 + (pz - gz) ** 2)
-    return err, ee_speed(d3, v1, v2, v3, c1, s1, c2, s2)
+    err = float(np.linalg.norm(forward_kinematics(x_end[:3]) - forward_kinematics(x_goal[:3])))
+    return err, float(np.linalg.norm(jacobian(x_end[:3]) @ x_end[3:]))
 
 
 def _check_guess(initial: tuple[ArrayLike, ArrayLike], n: int) -> tuple[FloatArray, FloatArray]:

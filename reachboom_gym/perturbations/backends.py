@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 from reachboom_gym.backends.base import Backend, FloatArray
 from reachboom_gym.model import BoomParams, jacobian, mass_diagonal
 from reachboom_gym.model.kinematics import SQRT2
-from reachboom_gym.model.params import SPOOL_RADIUS, XL430_NO_LOAD_SPEED
+from reachboom_gym.model.plant import check_plant
 
 _INV_SQRT2 = 1.0 / SQRT2
 
@@ -151,19 +151,6 @@ class _LagrangianFloats:
         return [x[3], x[4], x[5], (tau[0] - b0) / m0, (tau[1] - b1) / m1, (tau[2] - b2) / m2]
 
 
-#: The plants a simulated backend can be: the motors' (speed saturation, hard stops) or the paper's.
-PLANTS = ("motor", "ideal")
-
-
-def qd_saturation(params: BoomParams) -> tuple[float, float, float]:
-    """What the motors can do, joint rates (3,) rad/s, rad/s, m/s: ``params.qd_saturation`` where the
-    parameters carry it, else the XL430's no-load speed on the gimbals and through the spool on the boom."""
-    sat = getattr(params, "qd_saturation", None)
-    if sat is None:
-        return (XL430_NO_LOAD_SPEED, XL430_NO_LOAD_SPEED, XL430_NO_LOAD_SPEED * SPOOL_RADIUS)
-    return (float(sat[0]), float(sat[1]), float(sat[2]))
-
-
 def _motor_limits(
     x: list[float], stops: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]], contact: list[int]
 ) -> None:
@@ -232,10 +219,9 @@ class ComputedTorqueBackend(Backend):
         omega: float = 20.0,
         torque_max: ArrayLike | None = None,
         max_tracking_error: ArrayLike = (0.05, 0.05, 0.05),
-        plant: str = "ideal",
+        plant: str = "motor",
     ) -> None:
-        if plant not in PLANTS:
-            raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
+        check_plant(plant)
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be > 0 s, got {dt!r}")
         if int(inner_steps) != inner_steps or inner_steps < 1:
@@ -262,7 +248,7 @@ class ComputedTorqueBackend(Backend):
         self._plant = _LagrangianFloats(self.plant_params)
         self._belief = _LagrangianFloats(self.model_params)
         p = self.plant_params
-        self._stops = (tuple(float(v) for v in p.q_min), tuple(float(v) for v in p.q_max), qd_saturation(p))
+        self._stops = (p.q_min, p.q_max, p.qd_saturation)  # float triples (BoomParams validates them)
 
     def reseed(self, seed: int | np.random.SeedSequence | None) -> None:
         """Replace the random generator (used by subclasses that draw the plant per episode)."""

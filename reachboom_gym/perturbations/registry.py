@@ -110,8 +110,8 @@ class Perturbation:
 
 
 def _plant_kind(config: EnvConfig) -> str:
-    """The env's plant (``"motor"`` or ``"ideal"``; configs without the field are the ideal plant)."""
-    return str(getattr(config, "plant", "ideal"))
+    """The env's plant (``"motor"`` or ``"ideal"``)."""
+    return str(config.plant)
 
 
 def _torque_plant(level: float, config: EnvConfig) -> Backend:

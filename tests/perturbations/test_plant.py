@@ -46,8 +46,9 @@ def _hold(backend: ComputedTorqueBackend, steps: int = 30) -> np.ndarray:
 
 
 def test_computed_torque_with_exact_model_tracks_accel_commands() -> None:
-    ct = ComputedTorqueBackend(MARS, MARS, dt=0.1)
-    sim = SimBackend(MARS, "accel", 0.1)
+    # the inner loop's tracking, compared on the paper's plant (no speed caps or stops to run into)
+    ct = ComputedTorqueBackend(MARS, MARS, dt=0.1, plant="ideal")
+    sim = SimBackend(MARS, "accel", 0.1, plant="ideal")
     ct.reset(POSE)
     sim.reset(POSE)
     rng = np.random.default_rng(1)
@@ -215,11 +216,10 @@ def test_the_motor_torque_plant_holds_its_stops_and_saturates_its_speeds() -> No
     """plant='motor': a boom heavier than the inner loop believes sags onto d_min and is held there
     (contact -1 on d3, no rate into the stop); the ideal plant sinks through it. Rates never pass the
     motors' no-load speeds."""
-    from reachboom_gym.perturbations.backends import qd_saturation
 
     heavy = MARS.replace(boom_density=MARS.boom_density * 1.3, ee_mass=MARS.ee_mass * 1.3)
     start = np.array([0.0, 0.0, MARS.d_min, 0.0, 0.0, 0.0])
-    ideal = ComputedTorqueBackend(heavy, MARS, dt=0.1)
+    ideal = ComputedTorqueBackend(heavy, MARS, dt=0.1, plant="ideal")
     motor = ComputedTorqueBackend(heavy, MARS, dt=0.1, plant="motor")
     ideal.reset(start)
     motor.reset(start)
@@ -234,8 +234,8 @@ def test_the_motor_torque_plant_holds_its_stops_and_saturates_its_speeds() -> No
     assert xm[2] > MARS.d_min and info_m["contact"].tolist() == [0, 0, 0]
     # a gimbal driven hard in zero-g: the ideal plant passes the no-load speed, the motor plant does not
     zero = BoomParams.with_gravity("zero")
-    sat = qd_saturation(zero)
-    fast_i = ComputedTorqueBackend(zero, zero, dt=0.1, omega=20.0)
+    sat = zero.qd_saturation
+    fast_i = ComputedTorqueBackend(zero, zero, dt=0.1, omega=20.0, plant="ideal")
     fast_m = ComputedTorqueBackend(zero, zero, dt=0.1, plant="motor")
     for b in (fast_i, fast_m):
         b.reset(np.array([-3.0, 0.0, 0.3, 0.0, 0.0, 0.0]))
@@ -244,5 +244,5 @@ def test_the_motor_torque_plant_holds_its_stops_and_saturates_its_speeds() -> No
         peak_i = max(peak_i, fast_i.step(np.array([50.0, 0.0, 0.0]))[0][3])
         peak_m = max(peak_m, fast_m.step(np.array([50.0, 0.0, 0.0]))[0][3])
     assert peak_i > 1.2 * sat[0] and peak_m == pytest.approx(sat[0], rel=1e-12)
-    with pytest.raises(ValueError, match="plant must be one of"):
+    with pytest.raises(ValueError, match="unknown plant .soft.; accepted"):
         ComputedTorqueBackend(MARS, MARS, plant="soft")
