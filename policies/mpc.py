@@ -40,6 +40,7 @@ import numpy as np
 
 from policies.base import BasePolicy, FloatArray, env_config
 from policies.scp import ScpConfig, SCPPlanner, ScpResult
+from policies.scp.planner import project_state
 from reachboom_gym.config import split_observation
 from reachboom_gym.model import gravity_torque, mass_diagonal
 from reachboom_gym.model.dynamics import TORQUE_MODELS
@@ -271,16 +272,8 @@ class MPCPolicy(BasePolicy):
         return np.asarray(u, dtype=float)
 
     def _project(self, x: FloatArray) -> tuple[FloatArray, bool]:
-        """x (6,) with q clamped into the joint range and a velocity into a stop dropped; True if moved."""
-        p = self.planner.config.params
-        lo, hi = np.asarray(p.q_min), np.asarray(p.q_max)
-        q, qd = x[:3], x[3:]
-        if np.all((q > lo) & (q < hi)):
-            return x, False
-        qc = np.clip(q, lo, hi)
-        into = ((qc <= lo) & (qd < 0)) | ((qc >= hi) & (qd > 0))
-        out = np.concatenate((qc, np.where(into, 0.0, qd)))
-        return out, bool(np.any(out != x))
+        """x (6,) projected into the joint range (:func:`policies.scp.planner.project_state`)."""
+        return project_state(x, self.planner.config.params)
 
     def _consistent(self, res: ScpResult) -> bool:
         """A usable cold plan: settled (at the goal or not) or out of iterations, with (near) zero virtual

@@ -9,6 +9,7 @@ import numpy as np
 
 from policies.base import BasePolicy, FloatArray, env_config
 from policies.scp import ScpConfig, SCPPlanner, ScpResult
+from policies.scp.planner import project_state
 from policies.scp.rollouts import tvlqr_gains
 from reachboom_gym.config import split_observation
 from reachboom_gym.model import gravity_torque
@@ -111,7 +112,8 @@ class OpenLoopPolicy(BasePolicy):
                 if self._fixed is not None:
                     plan = self._fixed
                 else:
-                    plan = self.planner.plan(x, np.concatenate((o["q_goal"][i], np.zeros(3))))
+                    x0, _ = project_state(x, self.planner.config.params)  # a reading beyond a stop
+                    plan = self.planner.plan(x0, np.concatenate((o["q_goal"][i], np.zeros(3))))
                 self._plans[i], self._steps[i] = (plan, self.gains(plan) if self.feedback else None), 0
                 self.last_result = plan
             (plan, gains), k = self._plans[i], self._steps[i]

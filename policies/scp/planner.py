@@ -614,6 +614,20 @@ def _check_state(name: str, x: ArrayLike) -> FloatArray:
     return arr
 
 
+def project_state(x: FloatArray, params: Any) -> tuple[FloatArray, bool]:
+    """x (6,) with q clamped into the joint range of ``params`` (BoomParams) and a velocity into a stop
+    dropped, and whether it moved: what a policy plans from when a (noisy) measurement reads a joint
+    beyond its stop, where it cannot be."""
+    lo, hi = np.asarray(params.q_min), np.asarray(params.q_max)
+    q, qd = x[:3], x[3:]
+    if np.all((q > lo) & (q < hi)):
+        return x, False
+    qc = np.clip(q, lo, hi)
+    into = ((qc <= lo) & (qd < 0)) | ((qc >= hi) & (qd > 0))
+    out = np.concatenate((qc, np.where(into, 0.0, qd)))
+    return out, bool(np.any(out != x))
+
+
 def _check_range(x0: FloatArray, problem: Problem) -> FloatArray:
     """x0 with its joint positions clamped into the range; ``ValueError`` if one is beyond it by more than
     1e-6 of the half-range (a joint cannot be beyond its stop: a measurement that is must be projected)."""

@@ -238,3 +238,16 @@ def test_mpc_and_planner_print_nothing(capfd: pytest.CaptureFixture[str]) -> Non
     MPCPolicy.from_env(torque, horizon_s=3.0).act(np.array([0.16, -2.3, 2.12, 0.0, 0.0, 0.0]), xg)
     out, err = capfd.readouterr()
     assert out == "" and err == ""
+
+
+def test_open_loop_plans_from_a_start_projected_into_the_range() -> None:
+    """A noisy first reading below d_min (the retracted start under sensor noise) is planned from the
+    projected state instead of raising the planner's out-of-range ValueError."""
+    env = _env()
+    pol = OpenLoopPolicy.from_env(env)
+    obs, _ = env.reset(seed=3)
+    obs = np.array(obs, dtype=float)
+    obs[2] = env.unwrapped.config.params.d_min - 8e-4  # 0.8 mm beyond the stop
+    u, _ = pol.predict(obs)
+    assert pol.last_result is not None and pol.last_result.states[0, 2] == env.unwrapped.config.params.d_min
+    assert np.all(np.abs(u) <= np.asarray(env.unwrapped.config.u_max) + 1e-12)

@@ -39,7 +39,7 @@ def _train(tmp_path: Path, algo: str, extra: list[str]) -> dict[str, object]:
         ("ppo", ["--timesteps", "512", "--hyperparams", "n_steps=32", "batch_size=64", "n_epochs=2"]),
         ("sac", ["--timesteps", "400", "--hyperparams", "learning_starts=100", "batch_size=64"]),
         # HER samples only from finished episodes: 2 envs x 200 steps end at 400 env steps
-        ("sac_her", ["--timesteps", "600", "--hyperparams", "n_envs=2", "learning_starts=450", "batch_size=64"]),
+        ("sac_her", ["--timesteps", "600", "--hyperparams", "n_envs=2", "learning_starts=450", "batch_size=64"]),  # noqa: E501
     ],
 )
 def test_train_each_algorithm_end_to_end(tmp_path: Path, algo: str, extra: list[str]) -> None:
