@@ -162,6 +162,12 @@ def torch_actor(module: Any) -> Actor:
     return act
 
 
+#: Relative back-off of the speed shield's limit: the observation carries qd in float32 (relative
+#: error <= 2**-24 ~ 6e-8), so a command computed to land exactly on qd_max from it can overshoot the
+#: true limit by that much; 1e-6 (0.17 um/s on the boom) covers it with margin.
+SHIELD_MARGIN = 1e-6
+
+
 class LearnedPolicy(BasePolicy):
     """A trained network as a ReachBoom policy (see the module docstring).
 
@@ -172,6 +178,13 @@ class LearnedPolicy(BasePolicy):
         meta: facts about the model (its ``config.json``: algorithm, training wall time, env steps, ...).
         clip: clip actions to the limits (skipped for distilled students, bounded by construction: their
             u_max * tanh output never exceeds the limits).
+        speed_shield: (qd_max (3,), dt) of an ``accel`` env, or None: clip each action into the box
+            |qd + u dt| <= qd_max (and |u| <= u_max), so the command never asks a joint for more than its
+            speed limit. :meth:`from_env` turns it on for distilled students on ``accel`` envs: a student
+            imitates the safe MPC, which plans on that speed limit, to within its fitting error, and the
+            shield keeps that error from asking the motors for more than the limit (it moves the command
+            only where the student's would violate). RL baselines run without it unless asked, so their
+            own violations are what the comparison reports.
     """
 
     def __init__(
@@ -181,11 +194,18 @@ class LearnedPolicy(BasePolicy):
         name: str = "learned",
         meta: dict[str, Any] | None = None,
         clip: bool = True,
+        speed_shield: tuple[ArrayLike, float] | None = None,
     ) -> None:
         super().__init__(u_max, clip=clip)
         self.actor = actor
         self.name = name
         self.meta: dict[str, Any] = dict(meta or {})
+        self.speed_shield: tuple[FloatArray, float] | None = None
+        if speed_shield is not None:
+            qd_max, dt = np.asarray(speed_shield[0], dtype=float), float(speed_shield[1])
+            if qd_max.shape != (3,) or not np.all(qd_max > 0) or not (np.isfinite(dt) and dt > 0):
+                raise ValueError(f"speed_shield must be (qd_max (3,) > 0, dt > 0 s), got {speed_shield!r}")
+            self.speed_shield = (qd_max, dt)
 
     @classmethod
     def from_env(  # type: ignore[override]
@@ -196,6 +216,7 @@ class LearnedPolicy(BasePolicy):
         module: Any = None,
         vecnormalize: str | Path | bool | None = None,
         name: str | None = None,
+        speed_shield: bool | None = None,
     ) -> LearnedPolicy:
         """A learned policy for ``env``'s actuator limits, from ``path`` or a torch ``module``.
 
@@ -206,16 +227,30 @@ class LearnedPolicy(BasePolicy):
             module: a torch module instead of ``path``.
             vecnormalize: SB3 ``VecNormalize`` file (default: found next to the model).
             name: table label (default: from the model's config or file name).
+            speed_shield: clip commands to the joint-speed limits (see the class docstring); None: on for
+                a distilled student on an ``accel`` env, off otherwise. Only the ``accel`` model has it.
         """
-        u_max = np.asarray(env_config(env).u_max, dtype=float)
+        cfg = env_config(env)
+        u_max = np.asarray(cfg.u_max, dtype=float)
         if (path is None) == (module is None):
             raise ValueError("give exactly one of path (a model file or folder) and module (a torch module)")
         if module is not None:
             require("torch", "a torch-module policy")
-            return cls(
+            pol = cls(
                 torch_actor(module), u_max, name or type(module).__name__, clip=not _bounded(module, u_max)
             )
-        return cls.load(path, u_max, vecnormalize=vecnormalize, name=name)  # type: ignore[arg-type]
+        else:
+            pol = cls.load(path, u_max, vecnormalize=vecnormalize, name=name)  # type: ignore[arg-type]
+        if speed_shield is None:
+            speed_shield = cfg.dynamics == "accel" and not pol.clip  # a distilled student (bounded output)
+        if speed_shield:
+            if cfg.dynamics != "accel":
+                raise ValueError(
+                    f"speed_shield needs the accel model (|qd + u dt| <= qd_max), got {cfg.dynamics!r}"
+                )
+            qd_max = np.asarray(cfg.params.qd_max, dtype=float) * (1.0 - SHIELD_MARGIN)
+            pol.speed_shield = (qd_max, float(cfg.dt))
+        return pol
 
     @classmethod
     def load(
@@ -270,7 +305,13 @@ class LearnedPolicy(BasePolicy):
         return pol
 
     def _predict(self, obs: FloatArray) -> FloatArray:
-        return self.actor(obs)
+        u = self.actor(obs)
+        if self.speed_shield is None:
+            return u
+        qd_max, dt = self.speed_shield
+        qd = obs[:, 3:6]
+        u = np.minimum(np.maximum(u, (-qd_max - qd) / dt), (qd_max - qd) / dt)
+        return np.clip(u, -self.u_max, self.u_max)
 
 
 def _bounded(module: Any, u_max: ArrayLike) -> bool:
