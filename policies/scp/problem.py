@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from policies.scp.config import LIMIT_MARGIN, MARGIN_WEIGHT, ROLLOUT_MARGIN, SLACK_WEIGHT_ROLLOUT, ScpConfig
 from reachboom_gym.model import linearize, mass_diagonal, rollout
+from reachboom_gym.model.casadi_maps import rk4_maps
 from reachboom_gym.model.discretize import accel_matrices, discrete_step
 
 FloatArray = NDArray[np.float64]
@@ -59,8 +60,13 @@ class Problem:
         return linearize(xs[:-1], us, c.dt, c.params, c.dynamics, c.substeps)
 
     def dynamics_defect(self, xs: FloatArray, us: FloatArray) -> FloatArray:
-        """x_{k+1} - f_d(x_k, u_k), (N, 6)."""
+        """x_{k+1} - f_d(x_k, u_k), (N, 6): for torque models f_d in one CasADi call, the arithmetic of
+        the rollouts (so a rollout's defect is exactly 0), else (or if not finite) batched numpy."""
         c = self.config
+        if c.torque and np.all(np.isfinite(xs)) and np.all(np.isfinite(us)):
+            f = rk4_maps(c.params, c.dynamics, c.dt, c.substeps).steps(xs[:-1], us)
+            if f is not None:
+                return xs[1:] - f
         return xs[1:] - discrete_step(xs[:-1], us, c.dt, c.params, c.dynamics, c.substeps)
 
     def stage_weights(self, arrival_step: int | None) -> FloatArray:

@@ -19,10 +19,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from reachboom_gym.model.dynamics import TORQUE_MODELS, _torque_qdd_jac, check_model, dynamics
+from reachboom_gym.model.casadi_maps import rk4_maps
 from reachboom_gym.model.params import BoomParams
 from reachboom_gym.model.scalar import rk4_scalar, torque_constants
 
 FloatArray = NDArray[np.float64]
+
+#: Largest batch :func:`linearize` chains substep Jacobians for (substep states from CasADi): on a
+#: horizon (N = 100, 12 substeps) it is 1.4x faster than the forward sensitivities; on 900 points the
+#: CasADi pass costs more than numpy's per-call overhead it saves (2x slower).
+CHAINED_MAX_BATCH = 256
 
 
 def _check_dt(dt: float, substeps: int) -> None:
@@ -103,8 +109,13 @@ def rollout(
 def _rollout_scalar(
     x0: FloatArray, us: FloatArray, dt: float, params: BoomParams, model: str, substeps: int
 ) -> FloatArray | None:
-    """:func:`rollout` of one state in Python floats; None if a step needs the batched path."""
+    """:func:`rollout` of one state in one CasADi call (:mod:`reachboom_gym.model.casadi_maps`, the
+    float path's arithmetic), else in Python floats; None if a step needs the batched path."""
     _check_dt(dt, substeps)
+    if np.all(np.isfinite(x0)) and np.all(np.isfinite(us)):
+        fast = rk4_maps(params, model, dt, int(substeps)).rollout(x0, us)
+        if fast is not None:
+            return fast
     k = torque_constants(params, model)
     h = dt / substeps
     x = x0.tolist()
@@ -152,7 +163,36 @@ def linearize(
             np.broadcast_to(b, batch + (6, 3)).copy(),
             np.zeros(batch + (6,)),
         )
+    small = xs.ndim == 2 and xs.shape[0] <= CHAINED_MAX_BATCH
+    if substeps > 1 and small and np.all(np.isfinite(xs)) and np.all(np.isfinite(us)):
+        sub = rk4_maps(params, model, dt, int(substeps)).substeps(xs, us)
+        if sub is not None:
+            return _linearize_chained(xs, us, sub, dt / substeps, params, model)
     return _linearize_torque(xs, us, dt / substeps, int(substeps), params, model)
+
+
+def _linearize_chained(
+    xs: FloatArray, us: FloatArray, sub: FloatArray, h: float, params: BoomParams, model: str
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`linearize` from the substep states ``sub`` (n, S + 1, 6): the S substeps' Jacobians in
+    one batched pass over n S points, then chained, A = A_S ... A_1, B = sum_j A_S ... A_j+1 B_j.
+
+    The same derivatives as the forward sensitivities of :func:`_linearize_torque` (the chain rule
+    through the substeps), with 4 batched stages instead of 4 S stages of n points each.
+    """
+    n, s1, _ = sub.shape
+    steps = s1 - 1
+    a_j, b_j, _ = _linearize_torque(
+        sub[:, :steps].reshape(-1, 6), np.repeat(us, steps, axis=0), h, 1, params, model
+    )
+    a_j, b_j = a_j.reshape(n, steps, 6, 6), b_j.reshape(n, steps, 6, 3)
+    s = np.concatenate((a_j[:, 0], b_j[:, 0]), axis=2)  # d x_1 / d (x_0, u), (n, 6, 9)
+    for j in range(1, steps):
+        s = a_j[:, j] @ s
+        s[..., 6:] += b_j[:, j]
+    sx, su = np.ascontiguousarray(s[..., :6]), np.ascontiguousarray(s[..., 6:])
+    c = sub[:, -1] - (sx @ xs[..., None])[..., 0] - (su @ us[..., None])[..., 0]
+    return sx, su, c
 
 
 def _linearize_torque(
@@ -247,6 +287,10 @@ def closed_loop_rollout(
     else:
         lo3, hi3 = (np.asarray(v, dtype=float).reshape(3).tolist() for v in divergence_box)
     torque = check_model(model) in TORQUE_MODELS
+    if torque:
+        fast = _closed_loop_casadi(x, xr, ur, kg, um, dt, params, model, substeps, lo3, hi3)
+        if fast is not None:
+            return fast
     k = torque_constants(params, model) if torque else None
     h = dt / substeps
     xl = x.tolist()
@@ -275,3 +319,26 @@ def closed_loop_rollout(
         out_x[i + 1] = xl
         out_u[i] = u
     return out_x, out_u
+
+
+def _closed_loop_casadi(
+    x0: FloatArray, xr: FloatArray, ur: FloatArray, kg: FloatArray, um: FloatArray, dt: float,
+    params: BoomParams, model: str, substeps: int, lo3: list[float], hi3: list[float],
+) -> tuple[FloatArray, FloatArray] | None:  # fmt: skip
+    """:func:`closed_loop_rollout` of a torque model in one CasADi call (the float loop's arithmetic,
+    :mod:`reachboom_gym.model.casadi_maps`), with the float loop's divergence box applied afterwards;
+    None (run the float loop) on non-finite inputs or a non-finite state inside the box."""
+    n = ur.shape[0]
+    if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(xr[:n])) and np.all(np.isfinite(ur))
+            and np.all(np.isfinite(kg))):  # fmt: skip
+        return None
+    xs, us = rk4_maps(params, model, dt, int(substeps)).closed_loop(x0, xr, ur, kg, um)
+    q = xs[:n, :3]
+    with np.errstate(invalid="ignore"):
+        bad = ~np.all(np.isfinite(xs[:n]), axis=1) | np.any((q < lo3) | (q > hi3), axis=1)
+    first = int(np.argmax(bad)) if np.any(bad) else n  # the loop stops integrating from x_first
+    if not np.all(np.isfinite(xs[: first + 1])):
+        return None  # a step inside the box left the finite numbers: the float loop decides
+    xs[first + 1 :] = np.nan
+    us[first + 1 :] = np.nan
+    return xs, us

@@ -105,12 +105,17 @@ def qdd_terms(
     m3 = mee + lam * d3 + k.a2
     c1, s1, c2, s2 = cos(t1), sin(t1), cos(t2), sin(t2)
     cp, cm = c1 + 1.0, c1 - 1.0
+    # u = (ux, -sy / sqrt(2), uz) is the boom direction. Every product below is (a constant multiplied
+    # out in Python) * (an expression without constant factors other than 1/2): CasADi folds
+    # c1 * (c2 * x) into (c1 c2) * x, so only this form is the same arithmetic in floats, numpy and
+    # CasADi (reachboom_gym.model.casadi_maps matches the float path bit for bit).
     ux = 0.5 * (s2 * cp - c2 * cm)
-    uy = -s1 * (c2 - s2) * _R2
+    sy = s1 * (c2 - s2)
     uz = 0.5 * (c2 * cp - s2 * cm)
-    gu = gx * ux + gy * uy + gz * uz
-    g1 = _R2 * (gx * (-uy) + gy * (ux - uz) + gz * uy)  # g . du/dtheta1, du/dtheta1 = z1 x u
-    g2 = gx * (0.5 * (c2 * cp + s2 * cm)) + gy * (s1 * (c2 + s2) * _R2) + gz * (0.5 * (-s2 * cp - c2 * cm))
+    ngy, r2gy, hgx, hgz = -_R2 * gy, _R2 * gy, 0.5 * gx, 0.5 * gz
+    gu = gx * ux + ngy * sy + gz * uz
+    g1 = hgx * sy + r2gy * (ux - uz) - hgz * sy  # g . du/dtheta1, du/dtheta1 = z1 x u
+    g2 = gx * (0.5 * (c2 * cp + s2 * cm)) + r2gy * (s1 * (c2 + s2)) + gz * (0.5 * (-s2 * cp - c2 * cm))
     kk = mee * d3 + 0.5 * lam * d3 * d3
     dk = mee + lam * d3
     r1 = u0 + g1 * kk

@@ -96,6 +96,27 @@ def make_planner(params: BoomParams, model: str = "lagrangian", **overrides: Any
     return SCPPlanner(ScpConfig(**kw))
 
 
+def env_planner(gravity: str, **overrides: Any) -> Any:
+    """The suite's planner on the user path: ``SCPPlanner.from_env(gym.make("ReachBoomTorque-v0",
+    gravity=gravity))`` (the env's model, params, limits, dt and its 12 RK4 substeps per 0.1 s) with the
+    suite's iteration cap, cost tolerance and the bending-moment constraint, then ``overrides``."""
+    import gymnasium as gym
+
+    import reachboom_gym.envs  # noqa: F401  (registers the envs)
+    from policies.scp import SCPPlanner
+
+    env = gym.make("ReachBoomTorque-v0", gravity=gravity)
+    cfg = env.unwrapped.config  # type: ignore[attr-defined]
+    env.close()
+    kw: dict[str, Any] = {
+        "max_iterations": MAX_ITERATIONS,
+        "cost_tol": COST_TOL,
+        "constraints": default_constraints(cfg.params, cfg.dynamics),
+    }
+    kw.update(overrides)
+    return SCPPlanner.from_env(env, **kw)
+
+
 def plan_case(planner: Any, x0: FloatArray, xg: FloatArray) -> dict[str, Any]:
     """Plan one case and check it: a JSON-able record (status, iterations, time, re-simulation error)."""
     c = planner.config
@@ -151,9 +172,8 @@ def convergence_suite(
     """Run the seeded suite for one gravity preset: one record per case (see :func:`plan_case`).
 
     ``overrides``: ScpConfig fields on top of :func:`make_planner`'s (e.g. :data:`NO_TAIL_AIDS`)."""
-    params = BoomParams.with_gravity(gravity)
-    planner = make_planner(params, model, **overrides)
-    pairs = sample_pairs(params, n, seed)
+    planner = env_planner(gravity, **({"dynamics": model} if model != "lagrangian" else {}), **overrides)
+    pairs = sample_pairs(planner.config.params, n, seed)
     it: Any = pairs
     if progress:
         from tqdm import tqdm
