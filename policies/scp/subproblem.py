@@ -16,6 +16,7 @@ from policies.scp.problem import FloatArray, Limits, Problem
 from policies.scp.qp import SparseScpQP
 from reachboom_gym.model import linearize
 from reachboom_gym.model.discretize import accel_matrices
+from reachboom_gym.model.dynamics import _torque_qdd_jac
 
 
 @dataclass(frozen=True)
@@ -82,35 +83,59 @@ def model_value(problem: Problem, sub: Subproblem, sol: SubSolution) -> tuple[fl
     return lin, sol.v_abs + float(np.sum(sol.slacks[:, sub.clean]))
 
 
+#: How :func:`lagrangian_hessian` differentiates f_d twice (docs/scp_design.md has the measurements):
+#: ``exact`` forward differences of the exact Jacobians of f_d (9 N perturbed points through every
+#: substep), ``coarse`` the same of one RK4 step over dt, ``taylor`` of the second-order Taylor map
+#: x+ = [q + dt qd + dt^2/2 qdd, qd + dt qdd] (one batched qdd Jacobian).
+HESSIAN_METHODS: tuple[str, ...] = ("exact", "coarse", "taylor")
+HESSIAN_METHOD = "coarse"
+
+
 def lagrangian_hessian(
     problem: Problem,
     xs: FloatArray,
     us: FloatArray,
     ab: tuple[FloatArray, FloatArray],
     duals: FloatArray | None,
+    method: str | None = None,
 ) -> FloatArray:
     """PSD stage blocks (N, 9, 9) of sum_i lambda_{k+1,i} d2 f_d,i / dz_k^2, z_k = (x_k, u_k).
 
     lambda: the previous subproblem's multipliers of its dynamics rows (bounded by lambda; an open-loop
     costate recursion blows up on the unstable boom); none (zero blocks) before the first solve. The
-    second derivatives are forward differences of the exact Jacobians (one batched linearize of 9 N
-    points); each block is projected onto the PSD cone so the subproblem stays convex.
+    second derivatives are forward differences of Jacobians (:data:`HESSIAN_METHOD`, ``method``
+    overrides it); each block is projected onto the PSD cone so the subproblem stays convex.
     """
     c = problem.config
     n = c.N
+    method = HESSIAN_METHOD if method is None else method
+    if method not in HESSIAN_METHODS:
+        raise ValueError(f"unknown Hessian method {method!r}; accepted: {list(HESSIAN_METHODS)}")
     if duals is None or not np.all(np.isfinite(duals)):
         return np.zeros((n, 9, 9))
     z = np.concatenate((xs[:-1], us), axis=1)  # (N, 9)
     eps = 1e-6 * np.maximum(1.0, np.abs(z))
-    zp = np.repeat(z[:, None, :], 9, axis=1)  # (N, 9 perturbations, 9)
-    zp[:, np.arange(9), np.arange(9)] += eps
-    ap, bp, _ = linearize(zp[..., :6].reshape(-1, 6), zp[..., 6:].reshape(-1, 3), c.dt, c.params,
-                          c.dynamics, c.substeps)  # fmt: skip
-    jp = np.concatenate((ap, bp), axis=2).reshape(n, 9, 6, 9)  # [k, j, row, col]
-    j0 = np.concatenate(ab, axis=2)  # (N, 6, 9)
-    g0 = np.einsum("kr,krc->kc", duals, j0)
-    gp = np.einsum("kr,kjrc->kjc", duals, jp)
-    hess = (gp - g0[:, None, :]) / eps[:, :, None]
+    zp = np.repeat(z[:, None, :], 10, axis=1)  # (N, base + 9 perturbations, 9)
+    zp[:, 1 + np.arange(9), np.arange(9)] += eps
+    if method == "taylor" and c.torque:
+        qdd, dq, inv_m = _torque_qdd_jac(zp[..., :6], zp[..., 6:], c.params, c.dynamics)
+        jq = np.concatenate((dq, np.zeros(dq.shape[:-1] + (3,))), axis=-1)  # d qdd / dz, (N, 10, 3, 9)
+        jq[..., np.arange(3), 6 + np.arange(3)] = inv_m
+        w = c.dt * duals[:, 3:] + 0.5 * c.dt**2 * duals[:, :3]  # (N, 3)
+        g = np.einsum("kr,kjrc->kjc", w, jq)
+    else:
+        if method == "exact":
+            ap, bp, _ = linearize(zp[:, 1:, :6].reshape(-1, 6), zp[:, 1:, 6:].reshape(-1, 3), c.dt, c.params,
+                                  c.dynamics, c.substeps)  # fmt: skip
+            jp = np.concatenate((ap, bp), axis=2).reshape(n, 9, 6, 9)
+            j0 = np.concatenate(ab, axis=2)[:, None]  # (N, 1, 6, 9)
+        else:
+            ap, bp, _ = linearize(zp[..., :6].reshape(-1, 6), zp[..., 6:].reshape(-1, 3), c.dt, c.params,
+                                  c.dynamics, 1)  # fmt: skip
+            jall = np.concatenate((ap, bp), axis=2).reshape(n, 10, 6, 9)
+            j0, jp = jall[:, :1], jall[:, 1:]
+        g = np.einsum("kr,kjrc->kjc", duals, np.concatenate((j0, jp), axis=1))
+    hess = (g[:, 1:] - g[:, :1]) / eps[:, :, None]
     hess = 0.5 * (hess + np.swapaxes(hess, 1, 2))
     ev, vec = np.linalg.eigh(hess)
     return np.einsum("kij,kj,klj->kil", vec, np.maximum(ev, 0.0), vec)

@@ -18,8 +18,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from reachboom_gym.model.dynamics import TORQUE_MODELS, _torque_qdd_jac, check_model, dynamics
 from reachboom_gym.model.casadi_maps import rk4_maps
+from reachboom_gym.model.dynamics import TORQUE_MODELS, _torque_qdd_jac, check_model, dynamics
 from reachboom_gym.model.params import BoomParams
 from reachboom_gym.model.scalar import rk4_scalar, torque_constants
 
@@ -332,13 +332,13 @@ def _closed_loop_casadi(
     if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(xr[:n])) and np.all(np.isfinite(ur))
             and np.all(np.isfinite(kg))):  # fmt: skip
         return None
-    xs, us = rk4_maps(params, model, dt, int(substeps)).closed_loop(x0, xr, ur, kg, um)
+    xs, us, _, mass = rk4_maps(params, model, dt, int(substeps)).closed_loop(x0, xr, ur, kg, um)
     q = xs[:n, :3]
     with np.errstate(invalid="ignore"):
         bad = ~np.all(np.isfinite(xs[:n]), axis=1) | np.any((q < lo3) | (q > hi3), axis=1)
     first = int(np.argmax(bad)) if np.any(bad) else n  # the loop stops integrating from x_first
-    if not np.all(np.isfinite(xs[: first + 1])):
-        return None  # a step inside the box left the finite numbers: the float loop decides
+    if not (np.all(np.isfinite(xs[: first + 1])) and np.all(mass[:first] > 0.0)):
+        return None  # a step inside the box left the finite numbers or met a mass matrix <= 0
     xs[first + 1 :] = np.nan
     us[first + 1 :] = np.nan
     return xs, us
