@@ -34,7 +34,9 @@ MEMO_SIZE = 4
 
 
 def _qdd(x: list[Any], u: list[Any], k: TorqueConstants, masses: list[Any]) -> tuple[Any, Any, Any]:
-    m1, m2, m3, r1, r2, r3 = qdd_terms(*x, *u, k, ca.sin, ca.cos)
+    m1, m2, m3, r1, r2, r3 = qdd_terms(
+        x[0], x[1], x[2], x[3], x[4], x[5], u[0], u[1], u[2], k, ca.sin, ca.cos
+    )
     masses += [m1, m2, m3]
     return r1 / m1, r2 / m2, r3 / m3
 

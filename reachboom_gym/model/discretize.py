@@ -14,16 +14,24 @@ take the closed form q+ = q + dt qd + dt^2/2 u, qd+ = qd + dt u.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from reachboom_gym.model.casadi_maps import rk4_maps
 from reachboom_gym.model.dynamics import TORQUE_MODELS, _torque_qdd_jac, check_model, dynamics
 from reachboom_gym.model.params import BoomParams
 from reachboom_gym.model.scalar import rk4_scalar, torque_constants
 
 FloatArray = NDArray[np.float64]
+
+
+def rk4_maps(params: BoomParams, model: str, dt: float, substeps: int) -> Any:
+    """:func:`reachboom_gym.model.casadi_maps.rk4_maps`, imported on first use (the env's own step
+    runs in floats and does not need CasADi)."""
+    from reachboom_gym.model.casadi_maps import rk4_maps as maps
+
+    return maps(params, model, dt, substeps)
 
 #: Largest batch :func:`linearize` chains substep Jacobians for (substep states from CasADi): on a
 #: horizon (N = 100, 12 substeps) it is 1.4x faster than the forward sensitivities; on 900 points the

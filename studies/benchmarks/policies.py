@@ -1,6 +1,8 @@
 """Planner and MPC benchmarks (issue 4): the paper's reach task, accel model, moderate limits.
 
-Rows, all measured in this one run:
+Every planner and policy is built the way a user is shown: ``SCPPlanner.from_env(env)`` /
+``MPCPolicy.from_env(env)`` on ``gym.make("ReachBoom-v0")`` (the moderate limits are its default), the
+solver chosen with ``from_env(env, solver=...)``. Rows, all measured in this one run:
 
 * SCP plan with the default fast path (sparse QP built once, PIQP) at the exact optimum (its cost is
   compared with the one convex QP solved directly by Clarabel), target <= 10 ms median;
@@ -8,7 +10,8 @@ Rows, all measured in this one run:
   every iteration; the ratio paper-style / fast path;
 * MPC (RTI, N = 100): warm step median (target <= 2 ms) and p99 (<= 5 ms) over closed-loop episodes,
   and the cold first step separately;
-* for information, the ``lagrangian`` (Mars) plan of the same task with the SCvx safeguards.
+* for information, the ``lagrangian`` (Mars) plan of the same task on ``ReachBoomTorque-v0``'s user
+  path (the torque suite's headline row, timed there against its target).
 """
 
 from __future__ import annotations
@@ -50,8 +53,18 @@ def single_qp_optimum(x0: np.ndarray, xg: np.ndarray, u_max: tuple[float, float,
     return float(prob.value)
 
 
+def _accel_env() -> object:
+    import gymnasium as gym
+
+    import reachboom_gym.envs  # noqa: F401  (registers the envs)
+
+    env = gym.make("ReachBoom-v0")  # the paper's moderate limits by default
+    env.close()
+    return env
+
+
 def _plan_rows(budget: str) -> list[Row]:
-    from policies.scp import ScpConfig, SCPPlanner
+    from policies.scp import SCPPlanner
 
     x0, xg = _task()
     u_max = ACTUATOR_LIMIT_PRESETS["moderate"]
@@ -65,16 +78,16 @@ def _plan_rows(budget: str) -> list[Row]:
         ("cvxpy", max(3, rep // 40), None),
         ("cvxpy_rebuild", 3 if budget == "small" else 10, None),
     ):
-        planner = SCPPlanner(ScpConfig(u_max=u_max, solver=solver))
+        planner = SCPPlanner.from_env(_accel_env(), solver=solver)
         res = planner.plan(x0, xg)
         t = median(time_call(partial(planner.plan, x0, xg), reps, warmup=1))
         times[solver] = t
         gap = abs(res.cost - ref) / ref
         label = {
-            "piqp": "SCP plan, paper task, accel moderate: sparse QP + PIQP (default)",
-            "osqp": "SCP plan, same: sparse QP + OSQP (eps 1e-6, polished)",
-            "cvxpy": "SCP plan, same: cvxpy compiled once (Parameters, Clarabel)",
-            "cvxpy_rebuild": "SCP plan, same: cvxpy rebuilt every iteration (paper-style)",
+            "piqp": "SCP plan, paper task, SCPPlanner.from_env(ReachBoom-v0): sparse QP + PIQP (default)",
+            "osqp": "SCP plan, same, from_env(env, solver='osqp'): OSQP (eps 1e-6, polished)",
+            "cvxpy": "SCP plan, same, solver='cvxpy': compiled once (Parameters, Clarabel)",
+            "cvxpy_rebuild": "SCP plan, same, solver='cvxpy_rebuild': rebuilt every iteration (paper-style)",
         }[solver]
         rows.append(
             row(
@@ -98,7 +111,7 @@ def _plan_rows(budget: str) -> list[Row]:
             "x",
         )
     )
-    gap = abs(SCPPlanner(ScpConfig(u_max=u_max)).plan(x0, xg).cost - ref) / ref
+    gap = abs(SCPPlanner.from_env(_accel_env()).plan(x0, xg).cost - ref) / ref
     rows.append(
         row(SUITE, "SCP plan: relative cost gap, PIQP vs one Clarabel QP", gap, "1", "< 1e-4", gap < 1e-4)
     )
@@ -107,7 +120,6 @@ def _plan_rows(budget: str) -> list[Row]:
 
 def _mpc_rows(budget: str) -> list[Row]:
     from policies.mpc import MPCPolicy
-    from policies.scp import ScpConfig, SCPPlanner
 
     params = BoomParams()
     x0, xg0 = _task()
@@ -115,7 +127,7 @@ def _mpc_rows(budget: str) -> list[Row]:
     n_random = 1 if budget == "small" else 9
     lo, hi = [-0.8, -0.8, 0.5], [0.8, 0.4, 1.7]
     goals = [xg0] + [np.r_[rng.uniform(lo, hi), np.zeros(3)] for _ in range(n_random)]
-    pol = MPCPolicy(SCPPlanner(ScpConfig(N=100)))
+    pol = MPCPolicy.from_env(_accel_env())  # N = 100 (10 s), RTI
     t0 = time.perf_counter()
     pol.act(x0, xg0)
     first = time.perf_counter() - t0  # includes building the QP and the solver's setup
@@ -139,9 +151,9 @@ def _mpc_rows(budget: str) -> list[Row]:
     wm, wp = median(warm), percentile(warm, 99)
     cm, cp99 = median(warm_cpu), percentile(warm_cpu, 99)
     return [
-        row(SUITE, "MPC warm step, accel N=100 (RTI, 1 QP), median", wm * 1e3, "ms", "<= 2 ms", wm <= 2e-3,
-            steps=len(warm)),
-        row(SUITE, "MPC warm step, accel N=100 (RTI, 1 QP), p99", wp * 1e3, "ms", "<= 5 ms", wp <= 5e-3),
+        row(SUITE, "MPC warm step, MPCPolicy.from_env(ReachBoom-v0), N=100 (RTI), median", wm * 1e3, "ms",
+            "<= 2 ms", wm <= 2e-3, steps=len(warm)),
+        row(SUITE, "MPC warm step, same, p99", wp * 1e3, "ms", "<= 5 ms", wp <= 5e-3),
         row(SUITE, "MPC warm step, CPU time (process_time), median", cm * 1e3, "ms", "<= 2 ms", cm <= 2e-3),
         row(SUITE, "MPC warm step, CPU time (process_time), p99", cp99 * 1e3, "ms", "<= 5 ms", cp99 <= 5e-3),
         row(SUITE, "MPC cold first step, accel N=100 (full SCP), median", median(cold) * 1e3, "ms",
@@ -151,16 +163,15 @@ def _mpc_rows(budget: str) -> list[Row]:
 
 
 def _torque_rows(budget: str) -> list[Row]:
-    from policies.scp import ScpConfig, SCPPlanner
+    from studies.benchmarks.torque import USER_PATH, paper_task, user_planner
 
-    x0, xg = _task()
-    params = BoomParams.with_gravity("mars")
-    planner = SCPPlanner(ScpConfig(dynamics="lagrangian", params=params, u_max=params.torque_max, substeps=4))
+    planner = user_planner("mars")
+    x0, xg = paper_task(planner.config.params)
     res = planner.plan(x0, xg)
     t = median(time_call(lambda: planner.plan(x0, xg), 3 if budget == "small" else 20, warmup=1))
     return [
-        row(SUITE, "SCP plan, paper task, lagrangian Mars (SCvx, virtual control), info", t * 1e3, "ms",
-            status=res.status, iterations=res.iterations),
+        row(SUITE, "SCP plan, paper task, ReachBoomTorque-v0 mars user path (12 substeps), info", t * 1e3,
+            "ms", status=res.status, iterations=res.iterations, path=USER_PATH),
     ]  # fmt: skip
 
 

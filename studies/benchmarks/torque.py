@@ -264,53 +264,113 @@ def _load_avg() -> float:
     return round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else float("nan")
 
 
+#: The user path every speed row of this suite times (the README's and the env's invitation).
+USER_PATH = 'SCPPlanner.from_env(gym.make("ReachBoomTorque-v0", gravity="mars")).plan(x0, xg)'
+
+
+def user_planner(gravity: str = "mars", **overrides: Any) -> Any:
+    """``SCPPlanner.from_env(gym.make("ReachBoomTorque-v0", gravity=gravity), **overrides)``: the
+    planner a user gets (the env's model, limits, dt and 12 RK4 substeps; ScpConfig defaults)."""
+    import gymnasium as gym
+
+    import reachboom_gym.envs  # noqa: F401  (registers the envs)
+    from policies.scp import SCPPlanner
+
+    env = gym.make("ReachBoomTorque-v0", gravity=gravity)
+    env.close()
+    return SCPPlanner.from_env(env, **overrides)
+
+
+def play_on_plant(planner: Any, res: Any, x0: FloatArray, xg: FloatArray) -> dict[str, float]:
+    """A plan played on ``ReachBoomTorque-v0``'s own plant (its dt and RK4 substeps, which may be finer
+    than the planner's): open loop (the plan's inputs) and closed loop (its TV-LQR feedback about the
+    plan, computed on the planner's model). Returns the end point's joint-space error (max over q, rad
+    or m) of both and the closed loop's worst excess of the torque and speed limits (relative, <= 0
+    safe)."""
+    from reachboom_gym.envs.task import default_substeps
+    from reachboom_gym.model import closed_loop_rollout
+
+    c = planner.config
+    plant = default_substeps(c.dynamics, c.dt)
+    with np.errstate(all="ignore"):
+        xo = rollout(x0, res.inputs, c.dt, c.params, c.dynamics, plant)
+        a, b, _ = planner.problem.linearize(res.states, res.inputs)
+        from policies.scp.rollouts import tvlqr_gains
+
+        gains = tvlqr_gains(planner.problem, a, b)
+        xc, uc = closed_loop_rollout(
+            x0, res.states, res.inputs, gains, c.u_max, c.dt, c.params, c.dynamics, plant
+        )
+    return {
+        "plant_substeps": float(plant),
+        "open_loop_end_error": float(np.max(np.abs(xo[-1, :3] - xg[:3]))),
+        "closed_loop_end_error": float(np.max(np.abs(xc[-1, :3] - xg[:3]))),
+        "closed_loop_torque_excess": float(np.max(np.abs(uc) / np.asarray(c.u_max) - 1.0)),
+        "closed_loop_speed_excess": float(np.max(np.abs(xc[:, 3:]) / np.asarray(c.params.qd_max) - 1.0)),
+    }
+
+
 def _speed_rows(small: bool) -> list[Row]:
     params = BoomParams.with_gravity("mars")
     x0, xg = paper_task(params)
     rows: list[Row] = []
-    t_fast = float("nan")
-    for label, overrides in (("", {}), (", no tail aids", NO_TAIL_AIDS)):
-        planner = make_planner(params, "lagrangian", **overrides)
-        times, iters = [], []
-        load0 = _load_avg()
-        for _ in range(3 if small else 15):
-            res = planner.plan(x0, xg)
-            times.append(res.solve_time)
-            iters.append(res.iterations)
-        t_med = median(times)
-        if not label:
-            t_fast, res_fast = t_med, res
+    reps = 3 if small else 21
+    variants: tuple[tuple[str, dict[str, Any], str], ...] = (
+        ("", {}, "<= 80 ms"),
+        (", no tail aids", NO_TAIL_AIDS, ""),
+        (", substeps=1 (coarser than the plant; not the default)", {"substeps": 1}, ""),
+    )
+    planners = [(label, user_planner("mars", **kw), target) for label, kw, target in variants]
+    times: dict[str, list[float]] = {label: [] for label, _, _ in variants}
+    results: dict[str, Any] = {}
+    load0 = _load_avg()
+    for label, planner, _ in planners:  # warm-up: build the QP, the CasADi functions
+        results[label] = planner.plan(x0, xg)
+    for _ in range(reps):  # interleaved, so the shared machine's load hits every variant alike
+        for label, planner, _ in planners:
+            t0 = time.perf_counter()
+            planner.plan(x0, xg)
+            times[label].append(time.perf_counter() - t0)
+    t_user = median(times[""])
+    for (label, planner, target), (_, overrides, _) in zip(planners, variants, strict=True):
+        res, t_med = results[label], median(times[label])
+        played = play_on_plant(planner, res, x0, xg)
         rows.append(
             row(
                 "torque",
-                f"SCP plan paper task, lagrangian mars (PIQP, built once{label})",
+                f"SCP plan paper task, lagrangian mars, user path{label}",
                 1e3 * t_med,
                 "ms",
-                "<= 80 ms" if not label else "",
-                t_med <= 0.080 if not label else None,
-                iterations=median([float(i) for i in iters]),
+                target,
+                (t_med <= 0.080) if target else None,
+                path=USER_PATH + ("" if not overrides else f", from_env(env, **{overrides})"),
+                iterations=res.iterations,
                 qp_solves=len(res.qp_times),
                 cost=res.cost,
                 status=res.status,
-                min_ms=1e3 * min(times),
+                min_ms=1e3 * min(times[label]),
+                repeats=reps,
                 load_avg_1min=load0,
+                **played,
             )
         )
-    res = res_fast
-    slow = make_planner(params, "lagrangian", solver="cvxpy_rebuild")
+    slow = user_planner("mars", solver="cvxpy_rebuild")
     t0 = time.perf_counter()
     res_slow = slow.plan(x0, xg, max_iterations=2 if small else None)
     t_slow = time.perf_counter() - t0
     rows.append(
         row(
             "torque",
-            "SCP plan paper task, paper-style cvxpy rebuilt every iteration",
+            "SCP plan paper task, user path with solver='cvxpy_rebuild' (paper-style)",
             1e3 * t_slow,
             "ms",
             "",
             None,
             iterations=res_slow.iterations,
-            speedup=t_slow / t_fast * (1.0 if not small else res.iterations / max(1, res_slow.iterations)),
+            cost=res_slow.cost,
+            speedup=t_slow
+            / t_user
+            * (1.0 if not small else results[""].iterations / max(1, res_slow.iterations)),
             load_avg_1min=_load_avg(),
         )
     )
@@ -367,7 +427,7 @@ def _mpc_rows(small: bool) -> list[Row]:
     steps = mpc_step_times(40 if small else 200)
     med, p99 = median(steps), percentile(steps, 99)
     facts = {"steps": len(steps), "load_avg_1min": load0, "gc": "frozen after setup"}
-    name = "MPC step lagrangian mars, warm"
+    name = "MPC step, MPCPolicy.from_env(ReachBoomTorque-v0 mars), warm"
     return [
         row("torque", f"{name} (median)", 1e3 * med, "ms", "<= 6 ms", med <= 6e-3, **facts),
         row("torque", f"{name} (p99)", 1e3 * p99, "ms", "<= 12 ms", p99 <= 12e-3, **facts),
