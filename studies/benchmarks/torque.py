@@ -1,5 +1,9 @@
 """Torque-model SCP/MPC benchmarks (issue 6): the seeded convergence suite and the speed targets.
 
+Every planner here is the user's: ``SCPPlanner.from_env(gym.make("ReachBoomTorque-v0", gravity=g))``
+(:func:`user_planner`; the suite adds its iteration cap, cost tolerance and the bending constraint,
+:func:`env_planner`), which plans at the env's own discretization (12 RK4 substeps per 0.1 s).
+
 Convergence suite: per gravity preset, random start/goal pairs (seeded) that are both holdable at rest
 with 10 % torque margin (see :func:`reachboom_gym.model.safety.is_holdable`); the ``lagrangian`` SCP
 (defaults of :class:`policies.scp.ScpConfig` for torque models: SCvx trust region, L1 virtual
@@ -8,8 +12,8 @@ each with at most 30 SCP iterations in total: from the inverse-dynamics guess
 (:func:`inverse_dynamics_guess`) with all 30, and only if that ends early without converging
 (``failed`` / ``infeasible``), from the gravity-hold guess with what is left. A case *converges* when
 the planner says ``converged`` and re-simulating
-its inputs open loop through the nonlinear RK4 model from x0 lands within 1 cm (joint-space infinity
-norm of q, m or rad) of the planned end point. Iteration counts and wall times are reported as
+its inputs open loop through the env's plant (the same RK4 discretization) from x0 lands within 1 cm
+(joint-space infinity norm of q, m or rad) of the planned end point. Iteration counts and wall times are reported as
 distributions (median, p90, max) and a histogram PNG.
 
 The suite runs twice: with the default settings (the SCvx tail aids on: second-order correction and
@@ -17,9 +21,10 @@ tube back-off of the state limits from iteration 6, backtracking, interpolated s
 step's radius, model curvature scaling, back-off rows for the bending moment; docs/scp_design.md) and
 without the tail aids (:data:`NO_TAIL_AIDS`), for comparison.
 
-Speed: the ``lagrangian`` SCP plan of the paper's reach task (mars), default and without the tail aids,
-beside the paper-style loop (cvxpy rebuilt every iteration), and the RTI-style MPC step (one QP per
-step, shifted warm start).
+Speed (:data:`USER_PATH`): the plan of the paper's reach task (mars), default, without the tail aids
+and with the coarser ``substeps=1`` (timed interleaved; each row also records how its plan lands when
+played on the env's 12-substep plant, :func:`play_on_plant`), beside the paper-style loop (cvxpy
+rebuilt every iteration), and the warm RTI step of ``MPCPolicy.from_env`` (one QP per step).
 """
 
 from __future__ import annotations
@@ -510,11 +515,14 @@ def write_results(configs: dict[str, dict[str, list[dict[str, Any]]]], rows: lis
                 )
     lines += [
         "",
-        "Re-simulation is through the planner's own discretization (dt 0.1 s, 1 RK4 substep), where a",
-        "plan is exact (each accepted iterate is a closed-loop rollout). Open loop through the env's",
-        "12-substep plant the loaded boom's instability takes the paper task metres off its end point",
-        "(measured: 3-15 m on earth/mars for planner substeps 1, 2 and 4): run a torque plan with its",
-        "TV-LQR feedback or in the MPC, not open loop.",
+        "The suite's planner is the user's: `SCPPlanner.from_env(gym.make(\"ReachBoomTorque-v0\",",
+        "gravity=g))` with the suite's cap, cost tolerance and bending constraint, so it plans at the env's",
+        "own discretization (dt 0.1 s, 12 RK4 substeps) and re-simulation is on the env's plant, where a",
+        "plan is exact (each accepted iterate is a closed-loop rollout of that discretization). A coarser",
+        "planner (`from_env(env, substeps=1)`) is cheaper, but open loop on the 12-substep plant the loaded",
+        "boom's instability takes its plan metres off (the `substeps=1` speed row records how far); only",
+        "with the plan's TV-LQR feedback does it land (same row).",
+        "",
     ]
     lines += ["", "| benchmark | value | unit | target | ok |", "|---|---|---|---|---|"]
     for r in rows:
