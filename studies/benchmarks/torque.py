@@ -11,10 +11,10 @@ control, feedback rollouts, second-order term, joint-speed limits, bending-momen
 each with at most 30 SCP iterations in total: from the inverse-dynamics guess
 (:func:`inverse_dynamics_guess`) with all 30, and only if that ends early without converging
 (``failed`` / ``infeasible``), from the gravity-hold guess with what is left. A case *converges* when
-the planner says ``converged`` and re-simulating
-its inputs open loop through the env's plant (the same RK4 discretization) from x0 lands within 1 cm
-(joint-space infinity norm of q, m or rad) of the planned end point. Iteration counts and wall times are reported as
-distributions (median, p90, max) and a histogram PNG.
+the planner says ``converged`` and re-simulating its inputs open loop through the env's plant (the
+same RK4 discretization) from x0 lands within 1 cm (joint-space infinity norm of q, m or rad) of the
+planned end point. Iteration counts and wall times are reported as distributions (median, p90, max)
+and a histogram PNG.
 
 The suite runs twice: with the default settings (the SCvx tail aids on: second-order correction and
 tube back-off of the state limits from iteration 6, backtracking, interpolated shrinking of a rejected
