@@ -1,7 +1,10 @@
 """Speed and memory targets of the project: prints a table and writes JSON.
 
 Usage: ``python scripts/benchmark.py [--budget small|full] [--suites model,env,...] [--docs] [--out FILE]``.
-Each suite is a module in ``studies.benchmarks``; ratios are measured side by side in one run.
+Each suite is a module in ``studies.benchmarks``; ratios are measured side by side in one run. Every
+speed row times the path a user runs (planners and policies from ``from_env`` on the registered envs,
+e.g. ``SCPPlanner.from_env(gym.make("ReachBoomTorque-v0", gravity="mars")).plan(x0, xg)``) and names
+it; the torque speed rows also store the 1-minute load average they ran at.
 
 Writes this run's rows to ``out/benchmark/rows.json`` (``--out``). At the full budget (without ``--md``)
 the suites run also replace their rows in the results folder's ``benchmark.json`` and its table

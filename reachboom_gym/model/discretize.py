@@ -33,6 +33,7 @@ def rk4_maps(params: BoomParams, model: str, dt: float, substeps: int) -> Any:
 
     return maps(params, model, dt, substeps)
 
+
 #: Largest batch :func:`linearize` chains substep Jacobians for (substep states from CasADi): on a
 #: horizon (N = 100, 12 substeps) it is 1.4x faster than the forward sensitivities; on 900 points the
 #: CasADi pass costs more than numpy's per-call overhead it saves (2x slower).
