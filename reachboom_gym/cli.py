@@ -45,7 +45,6 @@ OPTIONAL_DEPENDENCIES: dict[str, tuple[str, str]] = {
     "dynamixel_sdk": ("dynamixel-sdk", "hardware"),
     "serial": ("pyserial", "hardware"),
     "ray": ("ray", "cluster"),
-    "casadi": ("casadi", "dev"),
 }
 
 #: Exit status of a usage error (argparse's).
