@@ -1,5 +1,9 @@
 """Torque-model SCP/MPC benchmarks (issue 6): the seeded convergence suite and the speed targets.
 
+Every planner here is the user's: ``SCPPlanner.from_env(gym.make("ReachBoomTorque-v0", gravity=g))``
+(:func:`user_planner`; the suite adds its iteration cap, cost tolerance and the bending constraint,
+:func:`env_planner`), which plans at the env's own discretization (12 RK4 substeps per 0.1 s).
+
 Convergence suite: per gravity preset, random start/goal pairs (seeded) that are both holdable at rest
 with 10 % torque margin (see :func:`reachboom_gym.model.safety.is_holdable`); the ``lagrangian`` SCP
 (defaults of :class:`policies.scp.ScpConfig` for torque models: SCvx trust region, L1 virtual
@@ -7,19 +11,20 @@ control, feedback rollouts, second-order term, joint-speed limits, bending-momen
 each with at most 30 SCP iterations in total: from the inverse-dynamics guess
 (:func:`inverse_dynamics_guess`) with all 30, and only if that ends early without converging
 (``failed`` / ``infeasible``), from the gravity-hold guess with what is left. A case *converges* when
-the planner says ``converged`` and re-simulating
-its inputs open loop through the nonlinear RK4 model from x0 lands within 1 cm (joint-space infinity
-norm of q, m or rad) of the planned end point. Iteration counts and wall times are reported as
-distributions (median, p90, max) and a histogram PNG.
+the planner says ``converged`` and re-simulating its inputs open loop through the env's plant (the
+same RK4 discretization) from x0 lands within 1 cm (joint-space infinity norm of q, m or rad) of the
+planned end point. Iteration counts and wall times are reported as distributions (median, p90, max)
+and a histogram PNG.
 
 The suite runs twice: with the default settings (the SCvx tail aids on: second-order correction and
 tube back-off of the state limits from iteration 6, backtracking, interpolated shrinking of a rejected
 step's radius, model curvature scaling, back-off rows for the bending moment; docs/scp_design.md) and
 without the tail aids (:data:`NO_TAIL_AIDS`), for comparison.
 
-Speed: the ``lagrangian`` SCP plan of the paper's reach task (mars), default and without the tail aids,
-beside the paper-style loop (cvxpy rebuilt every iteration), and the RTI-style MPC step (one QP per
-step, shifted warm start).
+Speed (:data:`USER_PATH`): the plan of the paper's reach task (mars), default, without the tail aids
+and with the coarser ``substeps=1`` (timed interleaved; each row also records how its plan lands when
+played on the env's 12-substep plant, :func:`play_on_plant`), beside the paper-style loop (cvxpy
+rebuilt every iteration), and the warm RTI step of ``MPCPolicy.from_env`` (one QP per step).
 """
 
 from __future__ import annotations
@@ -96,6 +101,27 @@ def make_planner(params: BoomParams, model: str = "lagrangian", **overrides: Any
     return SCPPlanner(ScpConfig(**kw))
 
 
+def env_planner(gravity: str, **overrides: Any) -> Any:
+    """The suite's planner on the user path: ``SCPPlanner.from_env(gym.make("ReachBoomTorque-v0",
+    gravity=gravity))`` (the env's model, params, limits, dt and its 12 RK4 substeps per 0.1 s) with the
+    suite's iteration cap, cost tolerance and the bending-moment constraint, then ``overrides``."""
+    import gymnasium as gym
+
+    import reachboom_gym.envs  # noqa: F401  (registers the envs)
+    from policies.scp import SCPPlanner
+
+    env = gym.make("ReachBoomTorque-v0", gravity=gravity)
+    cfg = env.unwrapped.config  # type: ignore[attr-defined]
+    env.close()
+    kw: dict[str, Any] = {
+        "max_iterations": MAX_ITERATIONS,
+        "cost_tol": COST_TOL,
+        "constraints": default_constraints(cfg.params, cfg.dynamics),
+    }
+    kw.update(overrides)
+    return SCPPlanner.from_env(env, **kw)
+
+
 def plan_case(planner: Any, x0: FloatArray, xg: FloatArray) -> dict[str, Any]:
     """Plan one case and check it: a JSON-able record (status, iterations, time, re-simulation error)."""
     c = planner.config
@@ -151,9 +177,8 @@ def convergence_suite(
     """Run the seeded suite for one gravity preset: one record per case (see :func:`plan_case`).
 
     ``overrides``: ScpConfig fields on top of :func:`make_planner`'s (e.g. :data:`NO_TAIL_AIDS`)."""
-    params = BoomParams.with_gravity(gravity)
-    planner = make_planner(params, model, **overrides)
-    pairs = sample_pairs(params, n, seed)
+    planner = env_planner(gravity, **({"dynamics": model} if model != "lagrangian" else {}), **overrides)
+    pairs = sample_pairs(planner.config.params, n, seed)
     it: Any = pairs
     if progress:
         from tqdm import tqdm
@@ -244,53 +269,113 @@ def _load_avg() -> float:
     return round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else float("nan")
 
 
+#: The user path every speed row of this suite times (the README's and the env's invitation).
+USER_PATH = 'SCPPlanner.from_env(gym.make("ReachBoomTorque-v0", gravity="mars")).plan(x0, xg)'
+
+
+def user_planner(gravity: str = "mars", **overrides: Any) -> Any:
+    """``SCPPlanner.from_env(gym.make("ReachBoomTorque-v0", gravity=gravity), **overrides)``: the
+    planner a user gets (the env's model, limits, dt and 12 RK4 substeps; ScpConfig defaults)."""
+    import gymnasium as gym
+
+    import reachboom_gym.envs  # noqa: F401  (registers the envs)
+    from policies.scp import SCPPlanner
+
+    env = gym.make("ReachBoomTorque-v0", gravity=gravity)
+    env.close()
+    return SCPPlanner.from_env(env, **overrides)
+
+
+def play_on_plant(planner: Any, res: Any, x0: FloatArray, xg: FloatArray) -> dict[str, float]:
+    """A plan played on ``ReachBoomTorque-v0``'s own plant (its dt and RK4 substeps, which may be finer
+    than the planner's): open loop (the plan's inputs) and closed loop (its TV-LQR feedback about the
+    plan, computed on the planner's model). Returns the end point's joint-space error (max over q, rad
+    or m) of both and the closed loop's worst excess of the torque and speed limits (relative, <= 0
+    safe)."""
+    from reachboom_gym.envs.task import default_substeps
+    from reachboom_gym.model import closed_loop_rollout
+
+    c = planner.config
+    plant = default_substeps(c.dynamics, c.dt)
+    with np.errstate(all="ignore"):
+        xo = rollout(x0, res.inputs, c.dt, c.params, c.dynamics, plant)
+        a, b, _ = planner.problem.linearize(res.states, res.inputs)
+        from policies.scp.rollouts import tvlqr_gains
+
+        gains = tvlqr_gains(planner.problem, a, b)
+        xc, uc = closed_loop_rollout(
+            x0, res.states, res.inputs, gains, c.u_max, c.dt, c.params, c.dynamics, plant
+        )
+    return {
+        "plant_substeps": float(plant),
+        "open_loop_end_error": float(np.max(np.abs(xo[-1, :3] - xg[:3]))),
+        "closed_loop_end_error": float(np.max(np.abs(xc[-1, :3] - xg[:3]))),
+        "closed_loop_torque_excess": float(np.max(np.abs(uc) / np.asarray(c.u_max) - 1.0)),
+        "closed_loop_speed_excess": float(np.max(np.abs(xc[:, 3:]) / np.asarray(c.params.qd_max) - 1.0)),
+    }
+
+
 def _speed_rows(small: bool) -> list[Row]:
     params = BoomParams.with_gravity("mars")
     x0, xg = paper_task(params)
     rows: list[Row] = []
-    t_fast = float("nan")
-    for label, overrides in (("", {}), (", no tail aids", NO_TAIL_AIDS)):
-        planner = make_planner(params, "lagrangian", **overrides)
-        times, iters = [], []
-        load0 = _load_avg()
-        for _ in range(3 if small else 15):
-            res = planner.plan(x0, xg)
-            times.append(res.solve_time)
-            iters.append(res.iterations)
-        t_med = median(times)
-        if not label:
-            t_fast, res_fast = t_med, res
+    reps = 3 if small else 21
+    variants: tuple[tuple[str, dict[str, Any], str], ...] = (
+        ("", {}, "<= 80 ms"),
+        (", no tail aids", NO_TAIL_AIDS, ""),
+        (", substeps=1 (coarser than the plant; not the default)", {"substeps": 1}, ""),
+    )
+    planners = [(label, user_planner("mars", **kw), target) for label, kw, target in variants]
+    times: dict[str, list[float]] = {label: [] for label, _, _ in variants}
+    results: dict[str, Any] = {}
+    load0 = _load_avg()
+    for label, planner, _ in planners:  # warm-up: build the QP, the CasADi functions
+        results[label] = planner.plan(x0, xg)
+    for _ in range(reps):  # interleaved, so the shared machine's load hits every variant alike
+        for label, planner, _ in planners:
+            t0 = time.perf_counter()
+            planner.plan(x0, xg)
+            times[label].append(time.perf_counter() - t0)
+    t_user = median(times[""])
+    for (label, planner, target), (_, overrides, _) in zip(planners, variants, strict=True):
+        res, t_med = results[label], median(times[label])
+        played = play_on_plant(planner, res, x0, xg)
         rows.append(
             row(
                 "torque",
-                f"SCP plan paper task, lagrangian mars (PIQP, built once{label})",
+                f"SCP plan paper task, lagrangian mars, user path{label}",
                 1e3 * t_med,
                 "ms",
-                "<= 80 ms" if not label else "",
-                t_med <= 0.080 if not label else None,
-                iterations=median([float(i) for i in iters]),
+                target,
+                (t_med <= 0.080) if target else None,
+                path=USER_PATH + ("" if not overrides else f", from_env(env, **{overrides})"),
+                iterations=res.iterations,
                 qp_solves=len(res.qp_times),
                 cost=res.cost,
                 status=res.status,
-                min_ms=1e3 * min(times),
+                min_ms=1e3 * min(times[label]),
+                repeats=reps,
                 load_avg_1min=load0,
+                **played,
             )
         )
-    res = res_fast
-    slow = make_planner(params, "lagrangian", solver="cvxpy_rebuild")
+    slow = user_planner("mars", solver="cvxpy_rebuild")
     t0 = time.perf_counter()
     res_slow = slow.plan(x0, xg, max_iterations=2 if small else None)
     t_slow = time.perf_counter() - t0
     rows.append(
         row(
             "torque",
-            "SCP plan paper task, paper-style cvxpy rebuilt every iteration",
+            "SCP plan paper task, user path with solver='cvxpy_rebuild' (paper-style)",
             1e3 * t_slow,
             "ms",
             "",
             None,
             iterations=res_slow.iterations,
-            speedup=t_slow / t_fast * (1.0 if not small else res.iterations / max(1, res_slow.iterations)),
+            cost=res_slow.cost,
+            speedup=t_slow
+            / t_user
+            * (1.0 if not small else results[""].iterations / max(1, res_slow.iterations)),
             load_avg_1min=_load_avg(),
         )
     )
@@ -347,7 +432,7 @@ def _mpc_rows(small: bool) -> list[Row]:
     steps = mpc_step_times(40 if small else 200)
     med, p99 = median(steps), percentile(steps, 99)
     facts = {"steps": len(steps), "load_avg_1min": load0, "gc": "frozen after setup"}
-    name = "MPC step lagrangian mars, warm"
+    name = "MPC step, MPCPolicy.from_env(ReachBoomTorque-v0 mars), warm"
     return [
         row("torque", f"{name} (median)", 1e3 * med, "ms", "<= 6 ms", med <= 6e-3, **facts),
         row("torque", f"{name} (p99)", 1e3 * p99, "ms", "<= 12 ms", p99 <= 12e-3, **facts),
@@ -430,11 +515,14 @@ def write_results(configs: dict[str, dict[str, list[dict[str, Any]]]], rows: lis
                 )
     lines += [
         "",
-        "Re-simulation is through the planner's own discretization (dt 0.1 s, 1 RK4 substep), where a",
-        "plan is exact (each accepted iterate is a closed-loop rollout). Open loop through the env's",
-        "12-substep plant the loaded boom's instability takes the paper task metres off its end point",
-        "(measured: 3-15 m on earth/mars for planner substeps 1, 2 and 4): run a torque plan with its",
-        "TV-LQR feedback or in the MPC, not open loop.",
+        "The suite's planner is the user's: `SCPPlanner.from_env(gym.make(\"ReachBoomTorque-v0\",",
+        "gravity=g))` with the suite's cap, cost tolerance and bending constraint, so it plans at the env's",
+        "own discretization (dt 0.1 s, 12 RK4 substeps) and re-simulation is on the env's plant, where a",
+        "plan is exact (each accepted iterate is a closed-loop rollout of that discretization). A coarser",
+        "planner (`from_env(env, substeps=1)`) is cheaper, but open loop on the 12-substep plant the loaded",
+        "boom's instability takes its plan metres off (the `substeps=1` speed row records how far); only",
+        "with the plan's TV-LQR feedback does it land (same row).",
+        "",
     ]
     lines += ["", "| benchmark | value | unit | target | ok |", "|---|---|---|---|---|"]
     for r in rows:
