@@ -67,8 +67,28 @@ def test_student_checkpoint_roundtrip(tmp_path: Path, env: gym.Env) -> None:
     loaded = load_student(path)
     obs = np.random.default_rng(0).normal(size=(7, 15))
     np.testing.assert_array_equal(loaded.numpy_forward(obs), s.numpy_forward(obs))
-    pol = LearnedPolicy.from_env(env, path)
+    pol = LearnedPolicy.from_env(env, path, speed_shield=False)
     np.testing.assert_array_equal(pol.predict(obs)[0], s.numpy_forward(obs))
+
+
+def test_speed_shield_moves_only_commands_beyond_the_speed_limit(tmp_path: Path, env: gym.Env) -> None:
+    """On an accel env a distilled student runs behind the shield |qd + u dt| <= qd_max: a command within
+    that box passes unchanged, one beyond it lands on the box's edge (and stays within u_max)."""
+    s = _student(2)
+    pol = LearnedPolicy.from_env(env, save_student(s, tmp_path / "m.pt"))
+    assert pol.speed_shield is not None
+    cfg = env.unwrapped.config
+    qd_max, dt = np.asarray(cfg.params.qd_max), cfg.dt
+    obs = np.random.default_rng(0).normal(size=(64, 15)) * 0.1
+    obs[:, 3:6] = np.random.default_rng(1).uniform(-1.2, 1.2, (64, 3)) * qd_max
+    raw, u = s.numpy_forward(obs), pol.predict(obs)[0]
+    demand = np.abs(obs[:, 3:6] + u * dt)
+    # within the speed limit, or (a joint already too fast to brake back in one period) braking at u_max
+    assert np.all((demand <= qd_max) | (np.abs(u) >= np.asarray(cfg.u_max) - 1e-12))
+    inside = np.all(np.abs(obs[:, 3:6] + raw * dt) <= qd_max * (1 - 1e-6), axis=1)
+    assert inside.any() and (~inside).any()
+    np.testing.assert_array_equal(u[inside], raw[inside])
+    assert np.all(np.abs(u) <= np.asarray(cfg.u_max))
 
 
 def test_generic_torch_module(env: gym.Env) -> None:
