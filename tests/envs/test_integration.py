@@ -41,7 +41,7 @@ def test_observations_stay_in_bounds_under_random_torques(gravity: str, plant: s
     for _ in range(60 if BUDGET == "small" else 200):
         obs, _, term, trunc, info = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs)
-        ends += int(np.count_nonzero(term | trunc))
+        ends += int(np.count_nonzero(term))  # out-of-range (or success) ends; trunc is the time limit
         contacts += int(np.count_nonzero(info["contact"]))
     if plant == "ideal":
         assert ends > 0  # episodes did end out of range (the bounds were exercised)

@@ -83,9 +83,10 @@ def test_vector_equals_single_envs_accel_ideal() -> None:
 
 
 def test_vector_equals_single_envs_accel_motor() -> None:
-    # Random actions drive the joints into the stops and the boom into its speed cap; 50-step episodes.
+    # Random actions drive the joints into the stops and the boom into its speed cap; 80-step episodes (at
+    # 50 steps the goal sampler, rejecting goals the capped boom cannot reach in time, can run out of rounds).
     steps = 300 if BUDGET == "small" else 1500
-    resets, limited = _compare("ReachBoom-v0", 6, steps, seed=11, max_episode_steps=50)
+    resets, limited = _compare("ReachBoom-v0", 6, steps, seed=11, max_episode_steps=80)
     assert resets > 10 and limited > 100
 
 

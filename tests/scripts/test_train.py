@@ -89,7 +89,7 @@ def test_fixed_eval_suite_scores_the_same_goals(tmp_path: Path) -> None:
 CONFS = (
     [None]
     if os.environ.get("REACHBOOM_BUDGET", "full") == "small"
-    else [None, "policies/hyperparams/sac.yml"]
+    else [None, "studies/hyperparams/sac.yml"]
 )
 
 
