@@ -183,6 +183,34 @@ def _joint_floats(
     return qn, vn, 0
 
 
+def limit_floats(
+    x: list[float],
+    lo: tuple[float, ...],
+    hi: tuple[float, ...],
+    cap: tuple[float, ...],
+    contact: list[int],
+) -> bool:
+    """The motor limits on one state of 6 floats, in place, after an integration (sub)step: each joint
+    rate clipped to +-cap, a joint beyond (or on, moving into) its stop held there with the rate into
+    the stop removed and ``contact[j]`` set to -1 / +1. Returns whether a cap or a stop acted."""
+    acted = False
+    for j in range(3):
+        v = x[3 + j]
+        if v > cap[j] or v < -cap[j]:
+            x[3 + j] = v = math.copysign(cap[j], v)
+            acted = True
+        qj = x[j]
+        if qj < lo[j] or (qj == lo[j] and v < 0.0):
+            x[j], contact[j], acted = lo[j], -1, True
+            if v < 0.0:
+                x[3 + j] = 0.0
+        elif qj > hi[j] or (qj == hi[j] and v > 0.0):
+            x[j], contact[j], acted = hi[j], 1, True
+            if v > 0.0:
+                x[3 + j] = 0.0
+    return acted
+
+
 class MotorFloats:
     """The ``motor`` plant of one boom in Python floats (the single env's hot path).
 
@@ -242,20 +270,7 @@ class MotorFloats:
             nxt = rk4_scalar(cur, uu, h, 1, k)
             if nxt is None:
                 return None
-            for j in range(3):
-                v = nxt[3 + j]
-                if v > cap[j] or v < -cap[j]:
-                    nxt[3 + j] = v = math.copysign(cap[j], v)
-                    changed = True
-                qj = nxt[j]
-                if qj < lo[j] or (qj == lo[j] and v < 0.0):
-                    nxt[j], contact[j], changed = lo[j], -1, True
-                    if v < 0.0:
-                        nxt[3 + j] = 0.0
-                elif qj > hi[j] or (qj == hi[j] and v > 0.0):
-                    nxt[j], contact[j], changed = hi[j], 1, True
-                    if v > 0.0:
-                        nxt[3 + j] = 0.0
+            changed |= limit_floats(nxt, lo, hi, cap, contact)
             cur = nxt
         demand = cur[3:]
         if changed:

@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 from reachboom_gym.backends.base import Backend, FloatArray
 from reachboom_gym.model import BoomParams, jacobian, mass_diagonal
 from reachboom_gym.model.kinematics import SQRT2
-from reachboom_gym.model.plant import check_plant
+from reachboom_gym.model.plant import check_plant, limit_floats
 
 _INV_SQRT2 = 1.0 / SQRT2
 
@@ -149,21 +149,6 @@ class _LagrangianFloats:
         """x_dot (6 floats) under torques/force tau (N*m, N*m, N)."""
         m0, m1, m2, b0, b1, b2 = self.terms(x)
         return [x[3], x[4], x[5], (tau[0] - b0) / m0, (tau[1] - b1) / m1, (tau[2] - b2) / m2]
-
-
-def _motor_limits(
-    x: list[float], stops: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]], contact: list[int]
-) -> None:
-    """In place on x (6 floats): rates clipped to the saturation, positions held at the hard stops with
-    the rate into the stop removed; ``contact[j]`` set to -1 / +1 where joint j was held."""
-    lo, hi, sat = stops
-    for j in range(3):
-        v = min(max(x[3 + j], -sat[j]), sat[j])
-        if x[j] < lo[j] or (x[j] == lo[j] and v < 0.0):
-            x[j], v, contact[j] = lo[j], max(v, 0.0), -1
-        elif x[j] > hi[j] or (x[j] == hi[j] and v > 0.0):
-            x[j], v, contact[j] = hi[j], min(v, 0.0), 1
-        x[3 + j] = v
 
 
 def _rk4(f: _LagrangianFloats, x: list[float], tau: tuple[float, float, float], h: float) -> list[float]:
@@ -293,7 +278,7 @@ class ComputedTorqueBackend(Backend):
                 tau.append(t)
             x = _rk4(self._plant, x, (tau[0], tau[1], tau[2]), h)
             if motor:
-                _motor_limits(x, self._stops, contact)
+                limit_floats(x, *self._stops, contact)
             for j in range(3):  # the reference integrates the command exactly over the inner step
                 ref[j] += h * ref[3 + j] + 0.5 * h * h * a[j]
                 ref[3 + j] += h * a[j]
