@@ -34,6 +34,14 @@ def env_config(env: Any) -> EnvConfig:
     return cfg
 
 
+def clip_speed_demand(
+    u: FloatArray, qd: FloatArray, qd_max: FloatArray, dt: float, u_max: FloatArray
+) -> FloatArray:
+    """Accel-model commands u (B, 3) clipped so the speed each asks of a joint stays within the limit,
+    |qd + u dt| <= qd_max (qd (B, 3) rad/s, rad/s, m/s; dt s), then to the actuator limits |u| <= u_max."""
+    return np.clip(np.clip(u, (-qd_max - qd) / dt, (qd_max - qd) / dt), -u_max, u_max)
+
+
 def observation_array(observation: Any) -> FloatArray:
     """The 15-float observation(s) (..., 15) as float64 from an array or a goal env's Dict observation.
 

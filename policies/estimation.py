@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from policies.base import BasePolicy, FloatArray, env_config
+from policies.base import BasePolicy, FloatArray, clip_speed_demand, env_config
 from reachboom_gym.config import OBS_SLICES
 from reachboom_gym.model import forward_kinematics
 
@@ -630,8 +630,7 @@ class EstimatingPolicy(BasePolicy):
         w = np.clip(w, -self.u_max, self.u_max)
         u = np.clip(u - w, -self.u_max, self.u_max)
         if self.speed_demand_max is not None:  # |qd_hat + u dt| <= speed_demand_max
-            v, vm = filtered[:, _QD], self.speed_demand_max
-            u = np.clip(np.clip(u, (-vm - v) / self.dt, (vm - v) / self.dt), -self.u_max, self.u_max)
+            u = clip_speed_demand(u, filtered[:, _QD], self.speed_demand_max, self.dt, self.u_max)
         for i in range(obs.shape[0]):
             self._filters[i].record(u[i])
         b0 = self._filters[0]

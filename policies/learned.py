@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from policies.base import BasePolicy, FloatArray, env_config
+from policies.base import BasePolicy, FloatArray, clip_speed_demand, env_config
 from reachboom_gym.cli import require
 from reachboom_gym.config import OBS_SLICES
 
@@ -309,9 +309,7 @@ class LearnedPolicy(BasePolicy):
         if self.speed_shield is None:
             return u
         qd_max, dt = self.speed_shield
-        qd = obs[:, 3:6]
-        u = np.minimum(np.maximum(u, (-qd_max - qd) / dt), (qd_max - qd) / dt)
-        return np.clip(u, -self.u_max, self.u_max)
+        return clip_speed_demand(u, obs[:, 3:6], qd_max, dt, self.u_max)
 
 
 def _bounded(module: Any, u_max: ArrayLike) -> bool:
