@@ -100,12 +100,12 @@ def deadline_floor(n: int, period: float) -> dict[str, float]:
 
     What the machine allows: any loop's jitter includes this (scheduler and hypervisor delays).
     """
-    from reachboom_gym.backends.dynamixel.backend import _wait_until
+    from reachboom_gym.backends.dynamixel.realtime import wait_until
 
     starts = np.empty(n)
     deadline = time.perf_counter() + period
     for k in range(n):
-        starts[k] = _wait_until(deadline)
+        starts[k] = wait_until(deadline)
         deadline += period
     jitter = np.abs(np.diff(starts) - period)
     late = starts - (starts[0] + period * np.arange(n))

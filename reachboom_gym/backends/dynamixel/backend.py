@@ -32,26 +32,23 @@ Safety, by structure:
 
 from __future__ import annotations
 
-import csv
-import os
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any, TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from reachboom_gym.backends.base import Backend, FloatArray
 from reachboom_gym.backends.dynamixel import budget as bus_budget
-from reachboom_gym.backends.dynamixel.bus import ALERT_BIT, BusError, MotorBus
+from reachboom_gym.backends.dynamixel import faults
+from reachboom_gym.backends.dynamixel.bringup import bring_up, open_port
+from reachboom_gym.backends.dynamixel.bus import BusError, MotorBus
 from reachboom_gym.backends.dynamixel.config import DynamixelConfig
-from reachboom_gym.backends.dynamixel.control_table import (
-    OPERATING_MODES,
-    TICKS_PER_TURN,
-    decode_hardware_error,
-)
-from reachboom_gym.backends.dynamixel.scan import scan_baud_rates
+from reachboom_gym.backends.dynamixel.cycle_log import LOG_COLUMNS, CycleLog
+from reachboom_gym.backends.dynamixel.faults import HardwareError
+from reachboom_gym.backends.dynamixel.realtime import enter_realtime, leave_realtime, wait_until
 from reachboom_gym.backends.dynamixel.units import (
     RAD_PER_TICK,
     RAD_S_PER_VELOCITY_UNIT,
@@ -66,25 +63,8 @@ STATE_REGISTERS = ("Present_Load", "Present_Velocity", "Present_Position")
 HEALTH_PERIOD_S = bus_budget.HEALTH_PERIOD_S
 #: a silence longer than this share of the Bus Watchdog period makes the next cycle check it first
 STALL_SHARE = 0.8
-HEALTH_REGISTERS = ("Torque_Enable", "LED", "Hardware_Error_Status")
 #: ticks/s per velocity unit
 _TICKS_S_PER_UNIT = RAD_S_PER_VELOCITY_UNIT / RAD_PER_TICK
-
-LOG_COLUMNS = (
-    ["t", "t_cycle", "step", "cycle"]
-    + [f"u_{k}" for k in range(3)]
-    + [f"v_cmd_{k}" for k in range(3)]
-    + [f"goal_units_{k}" for k in range(3)]
-    + [f"q_{k}" for k in range(3)]
-    + [f"qd_{k}" for k in range(3)]
-    + [f"load_{k}" for k in range(3)]
-    + [f"ticks_{k}" for k in range(3)]
-    + ["write_s", "read_s", "lateness_s", "retries", "event"]
-)
-
-
-class HardwareError(RuntimeError):
-    """The hardware was brought to a safe stop (torque off, log flushed); the message says why."""
 
 
 class DynamixelBackend(Backend):
@@ -163,122 +143,23 @@ class DynamixelBackend(Backend):
         self._pending_events: list[str] = []
         self._last_io = time.perf_counter()
         self._last_health = -np.inf
-        self.hardware_errors: dict[str, list[str]] = {}
         self._hw_status: dict[str, list[str]] = {j.name: [] for j in cfg.joints}
         self.samples = 0
-        self._log_file: IO[str] | None = None
-        self._log: Any = None
         self.log_path = Path(log_path) if log_path is not None else None
+        self._log = CycleLog(None)
         self.bus = MotorBus(cfg.port, cfg.baudrate, cfg.ids, cfg.latency_timer_ms)
         self._saved_sched: tuple[int, int] | None = None
         try:
-            self._enter_realtime()
-            if self.log_path is not None:
-                self.log_path.parent.mkdir(parents=True, exist_ok=True)
-                self._log_file = open(self.log_path, "w", newline="")  # noqa: SIM115 - closed in close()
-                self._log = csv.writer(self._log_file)
-                self._log.writerow(LOG_COLUMNS)
-            self._open_bus()
-            self._setup()
+            self._saved_sched = enter_realtime(cfg.realtime_priority)
+            self._log = CycleLog(self.log_path)
+            open_port(self.bus)
+            self._tick_offset = bring_up(self.bus, cfg, self._cals)
+            self._read_state(event="setup")
+            for k, cal in enumerate(self._cals):
+                cal.reset_state(self._x[k])
         except BaseException as e:
             self._safe_stop(f"setup failed: {e}")
             raise
-
-    # ---- setup ---------------------------------------------------------------------------
-    def _open_bus(self) -> None:
-        try:
-            self.bus.open()
-        except BusError as e:
-            raise HardwareError(
-                f"{e}; check the adapter is plugged in and pass its device with --port (ls /dev/ttyUSB* "
-                "/dev/serial/by-id/*), or [bus] port in the config"
-            ) from None
-
-    def _no_reply(self, dxl_id: int, name: str, err: BusError) -> HardwareError:
-        """Why motor ``dxl_id`` does not answer: it answers at another baud rate, or nothing does."""
-        found = scan_baud_rates(self.bus, self.config.ids, skip=self.config.baudrate)
-        here = f"motor {dxl_id} ({name}) does not answer at {self.config.baudrate} baud on {self.config.port}"
-        if found:
-            where = "; ".join(f"ids {ids} at {b} baud" for b, ids in found.items())
-            best = max(found, key=lambda b: len(found[b]))
-            return HardwareError(
-                f"{here}, but {where}: set [bus] baudrate = {best} in the config (or switch the motors "
-                "with scripts/setup_motors.py)"
-            )
-        return HardwareError(
-            f"{here} ({err}), nor at any other baud rate: check the motors' 12 V supply and the bus cable, "
-            "and their IDs with: python scripts/setup_motors.py --port PORT scan"
-        )
-
-    def _setup(self) -> None:
-        cfg, bus = self.config, _RetryingBus(self.bus, self.config.max_retries)
-        for j in cfg.joints:
-            try:
-                model = bus.ping(j.id)
-            except BusError as e:
-                if e.kind not in ("timeout", "corrupt"):
-                    raise
-                raise self._no_reply(j.id, j.name, e) from None
-            if model != cfg.model_number:
-                raise HardwareError(
-                    f"motor {j.id} ({j.name}) has model number {model}, "
-                    f"expected {cfg.model_number} (XL430-W250)"
-                )
-        for i in self._ids:
-            bus.write("Torque_Enable", i, 0)
-            bus.write("Bus_Watchdog", i, 0)
-        errors = {j.name: decode_hardware_error(bus.read("Hardware_Error_Status", j.id)) for j in cfg.joints}
-        errors = {k: v for k, v in errors.items() if v}
-        if errors:
-            raise HardwareError(f"motors report hardware errors {errors}; power-cycle or reboot them first")
-        boom = cfg.joints[2]
-        homed = bus.read("LED", boom.id) == 1
-        if not homed and cfg.homing == "refuse":
-            raise HardwareError(
-                f"the boom motor (id {boom.id}) has restarted since it was homed (power-up or reboot): its "
-                f"multi-turn position is unknown. Retract the boom to its home length "
-                f"({cfg.home_length:g} m) "
-                "and run again with --home (scripts) or homing = 'assume_home' (config)"
-            )
-        for j in cfg.joints:
-            bus.write("Return_Delay_Time", j.id, cfg.return_delay_us // 2)
-            bus.write("Operating_Mode", j.id, OPERATING_MODES["velocity"])
-            bus.write("Velocity_Limit", j.id, j.velocity_limit_units())
-            bus.write("Profile_Acceleration", j.id, j.profile_acceleration_units())
-            bus.write("Goal_Velocity", j.id, 0)
-        if not homed:
-            self._home_boom()
-        ticks = np.array([bus.read("Present_Position", i) for i in self._ids], dtype=float)
-        self._unwrap_gimbals(ticks)
-        for i in self._ids:
-            bus.write("Torque_Enable", i, 1)
-        if cfg.bus_watchdog_units:
-            for i in self._ids:
-                bus.write("Bus_Watchdog", i, cfg.bus_watchdog_units)
-        self._read_state(event="setup")
-        for k, cal in enumerate(self._cals):
-            cal.reset_state(self._x[k])
-
-    def _home_boom(self) -> None:
-        """Take the boom to be at ``home_length``: set its Homing Offset, mark it homed (LED on)."""
-        boom, bus = self.config.joints[2], _RetryingBus(self.bus, self.config.max_retries)
-        bus.write("Homing_Offset", boom.id, 0)
-        raw = bus.read("Present_Position", boom.id)
-        target = round(self._cals[2].to_ticks(self.config.home_length))
-        offset = target - raw
-        if abs(offset) > 1_044_479:
-            raise HardwareError(f"homing offset {offset} ticks outside the XL430's +-1044479")
-        bus.write("Homing_Offset", boom.id, offset)
-        bus.write("LED", boom.id, 1)
-
-    def _unwrap_gimbals(self, ticks: np.ndarray) -> None:
-        """Pick the gimbals' turn so that theta lies in (-pi, pi] (after power-up they read 0..4095)."""
-        for k in range(2):
-            cal = self._cals[k]
-            if getattr(cal, "gear_ratio", 1.0) != 1.0:
-                continue
-            rel = ticks[k] - cal.zero_ticks  # type: ignore[union-attr]
-            self._tick_offset[k] = -TICKS_PER_TURN * round(rel / TICKS_PER_TURN)
 
     # ---- measurement ---------------------------------------------------------------------
     def _decode(self, values: dict[int, dict[str, int]]) -> None:
@@ -291,26 +172,11 @@ class DynamixelBackend(Backend):
             self._x[3 + k] = self._cals[k].slope(ticks, vel_ticks) * vel_ticks
             self._loads[k] = float(load_units_to_fraction(v["Present_Load"]))
 
-    def _check_alerts(self, errors: dict[int, int]) -> None:
-        alerted = [i for i, e in errors.items() if e & ALERT_BIT]
-        if not alerted:
-            return
-        names = {}
-        retrying = _RetryingBus(self.bus, self.config.max_retries)
-        for i in alerted:
-            try:
-                names[i] = decode_hardware_error(retrying.read("Hardware_Error_Status", i))
-            except BusError:
-                names[i] = ["unreadable"]
-        joints = {self.config.joints[self._ids.index(i)].name: n for i, n in names.items()}
-        self.hardware_errors = joints
-        raise HardwareError(f"hardware error on {joints}: the motor shut down (torque off)")
-
     def _read_state(self, event: str = "") -> tuple[float, int]:
         """Sync-read the state with bounded retries; returns (latency s, retries used)."""
         t0 = time.perf_counter()
         res, retries = self._retrying(lambda: self.bus.sync_read(STATE_REGISTERS), "reads")
-        self._check_alerts(res.errors)
+        faults.check_alerts(self.bus, self.config, res.errors)
         self._decode(res.values)
         self._failures = 0
         self._last_io = time.perf_counter()
@@ -327,8 +193,7 @@ class DynamixelBackend(Backend):
             try:
                 return op(), retries
             except BusError as e:
-                if e.kind == "port":
-                    raise HardwareError(f"serial port lost: {e}") from None
+                faults.raise_if_port_lost(e)
                 self._failures += 1
                 retries += 1
                 if self._failures > self.config.max_retries:
@@ -337,97 +202,37 @@ class DynamixelBackend(Backend):
                         f"{self._failures} consecutive failed {what} (max_retries={limit}); last: {e}"
                     ) from None
 
-    def _confirm(self, name: str, dxl_id: int) -> int | None:
-        """Re-read one register before acting on an alarming value of a group read.
-
-        A late status packet of an earlier, timed-out request can pass for the reply of the next one;
-        a reboot or a torque-off is declared only when a fresh single read (port cleared first, two
-        tries) agrees. Returns None when neither try got a reply.
-        """
-        for _ in range(2):
-            self.bus.recover()
-            try:
-                return self.bus.read(name, dxl_id)
-            except BusError as e:
-                if e.kind == "port":
-                    raise HardwareError(f"serial port lost: {e}") from None
-        return None
-
     def _check_health(self) -> list[str]:
-        """After a step (at most every HEALTH_PERIOD_S): torque on, no latched error, boom homed, watchdog.
+        """After a step (at most every HEALTH_PERIOD_S): :func:`faults.check_health`, then a tripped
+        Bus Watchdog recovered (returns ``["watchdog"]``)."""
+        health = faults.check_health(self.bus, self.config)
+        if health is None:
+            return []
+        self._hw_status, tripped = health
+        return self._recover_watchdog(tripped)
 
-        A tripped Bus Watchdog (the host was silent too long; the motors stopped themselves) is
-        cleared and re-armed, and the velocity integrator restarts from rest: returns ``["watchdog"]``.
-        """
-        try:
-            res = self.bus.sync_read(HEALTH_REGISTERS)
-            wd = self.bus.sync_read(("Bus_Watchdog",)) if self.config.bus_watchdog_units else None
-        except BusError as e:
-            if e.kind == "port":
-                raise HardwareError(f"serial port lost: {e}") from None
-            return []  # transient; the state reads carry their own retry budget
-        self._check_alerts(res.errors)
-        names = [j.name for j in self.config.joints]
-        boom_id = self._ids[2]
-        if res.values[boom_id]["LED"] != 1 and self._confirm("LED", boom_id) != 1:
-            raise HardwareError(
-                f"the boom motor (id {boom_id}) rebooted: its multi-turn position is lost; re-home the boom"
-            )
-        off = [
-            names[k]
-            for k, i in enumerate(self._ids)
-            if res.values[i]["Torque_Enable"] != 1 and self._confirm("Torque_Enable", i) != 1
-        ]
-        if off:
-            raise HardwareError(f"torque went off on {off} (motor reboot or shutdown)")
-        self._hw_status = {
-            names[k]: decode_hardware_error(res.values[i]["Hardware_Error_Status"])
-            for k, i in enumerate(self._ids)
-        }
-        hw = {k: v for k, v in self._hw_status.items() if v}
-        if hw:
-            raise HardwareError(f"hardware error on {hw}")
-        tripped = [i for i in self._ids if wd is not None and wd.values[i]["Bus_Watchdog"] == -1]
-        if tripped:
-            self._rearm_watchdog(tripped)
-            return ["watchdog"]
-        return []
+    def _after_stall(self) -> list[str]:
+        """The host was silent longer than the watchdog allows: check and re-arm before commanding."""
+        tripped = faults.tripped_watchdogs(self.bus, self._ids)
+        if tripped == []:
+            self._last_io = time.perf_counter()
+        return self._recover_watchdog(tripped or [])
 
-    def _rearm_watchdog(self, tripped: list[int]) -> None:
-        """Clear a tripped Bus Watchdog and re-arm it; the motion restarts from rest (logged).
+    def _recover_watchdog(self, tripped: list[int]) -> list[str]:
+        """Clear and re-arm the tripped Bus Watchdogs (logged); the motion restarts from rest.
 
-        Per motor: Bus Watchdog 0 (clears the error; goal values writable again), Goal Velocity 0 (the
-        register may still hold the command from before the trip), Profile Acceleration again (the
-        stop applied it as 0), then the watchdog period.
-        """
+        Returns ``["watchdog"]`` if any had tripped, else ``[]``."""
+        if not tripped:
+            return []
         self._log_event(
             f"watchdog_tripped on ids {tripped}: cleared and re-armed, velocity reference reset to 0"
         )
-        bus = _RetryingBus(self.bus, self.config.max_retries)
-        for j in self.config.joints:
-            bus.write("Bus_Watchdog", j.id, 0)
-            bus.write("Goal_Velocity", j.id, 0)
-            bus.write("Profile_Acceleration", j.id, j.profile_acceleration_units())
-            bus.write("Bus_Watchdog", j.id, self.config.bus_watchdog_units)
+        faults.rearm_watchdogs(self.bus, self.config)
         self._v_cmd = np.zeros(3)
         self._residual = np.zeros(3)
         self.watchdog_recoveries += 1
         self._last_io = time.perf_counter()
-
-    def _after_stall(self) -> list[str]:
-        """The host was silent longer than the watchdog allows: check and re-arm before commanding."""
-        try:
-            wd = self.bus.sync_read(("Bus_Watchdog",))
-        except BusError as e:
-            if e.kind == "port":
-                raise HardwareError(f"serial port lost: {e}") from None
-            return []
-        tripped = [i for i in self._ids if wd.values[i]["Bus_Watchdog"] == -1]
-        if tripped:
-            self._rearm_watchdog(tripped)
-            return ["watchdog"]
-        self._last_io = time.perf_counter()
-        return []
+        return ["watchdog"]
 
     def _stalled(self) -> bool:
         """Whether the bus has been silent long enough that the motors' watchdog may have tripped."""
@@ -465,7 +270,7 @@ class DynamixelBackend(Backend):
         once until it is caught up and the loop keeps its rate through a short stall; a longer lag
         restarts the schedule from now.
         """
-        now = _wait_until(self._deadline)
+        now = wait_until(self._deadline)
         lateness = now - self._deadline
         overrun = lateness > self.period
         restart = lateness > max(self.config.max_lag_s, self.period)
@@ -489,41 +294,12 @@ class DynamixelBackend(Backend):
             "restart": restart,
         }
 
-    def _log_row(
-        self,
-        cycle: int,
-        u: np.ndarray,
-        v: np.ndarray,
-        units: np.ndarray,
-        w: float,
-        r: float,
-        lateness: float,
-        retries: int,
-        event: str,
-    ) -> None:
+    def _log_row(self, cycle: int, u: np.ndarray, v: np.ndarray, units: np.ndarray, w: float, r: float,
+                 lateness: float, retries: int, event: str) -> None:  # fmt: skip
         self.samples += 1
-        if self._log is None:
-            return
         t = time.perf_counter() - self._t0
-        self._log.writerow(
-            [
-                f"{t:.6f}",
-                f"{self._t_cycle - self._t0:.6f}",
-                self._step_count,
-                cycle,
-                *(f"{a:.6g}" for a in u),
-                *(f"{a:.6g}" for a in v),
-                *units.tolist(),
-                *(f"{a:.7g}" for a in self._x),
-                *(f"{a:.4f}" for a in self._loads),
-                *(f"{a:.0f}" for a in self._ticks),
-                f"{w:.6f}",
-                f"{r:.6f}",
-                f"{lateness:.6f}",
-                retries,
-                event,
-            ]
-        )
+        self._log.cycle(t, self._t_cycle - self._t0, self._step_count, cycle, u, v, units, self._x,
+                        self._loads, self._ticks, (w, r, lateness), retries, event)  # fmt: skip
 
     # ---- Backend API ---------------------------------------------------------------------
     def reset(self, x0: FloatArray) -> FloatArray:
@@ -592,7 +368,7 @@ class DynamixelBackend(Backend):
         self._cycle(np.zeros(3), np.zeros(3), -1, "reset_done")
         self._v_cmd = np.zeros(3)
         self._residual = np.zeros(3)
-        self._flush()
+        self._log.flush()
         self.reset_info = {
             "events": events,
             "duration_s": time.perf_counter() - t_start,
@@ -650,7 +426,7 @@ class DynamixelBackend(Backend):
         if now - self._last_health >= HEALTH_PERIOD_S - 0.5 * self.period:
             self._last_health = now
             events += [e for e in self._check_health() if e not in events]
-        self._flush()
+        self._log.flush()
         starts = np.array([s["start"] for s in stats])
         periods = np.diff(starts) if starts.size > 1 else np.zeros(0)
         jitter = float(np.max(np.abs(periods - self.period))) if periods.size else 0.0
@@ -681,15 +457,8 @@ class DynamixelBackend(Backend):
         if self._closed:
             raise HardwareError(f"the backend is closed ({self.last_error or 'close() was called'})")
 
-    def _flush(self) -> None:
-        if self._log_file is not None:
-            self._log_file.flush()
-
     def _log_event(self, text: str) -> None:
-        if self._log is not None:
-            t = time.perf_counter() - self._t0
-            blank = [""] * (len(LOG_COLUMNS) - 5)
-            self._log.writerow([f"{t:.6f}", "", self._step_count, -1, *blank, text])
+        self._log.event(time.perf_counter() - self._t0, self._step_count, text)
 
     def _safe_stop(self, reason: str) -> None:
         """Best-effort: stop, torque off, close port, log it, close the log. Never raises."""
@@ -698,78 +467,16 @@ class DynamixelBackend(Backend):
         self.last_error = reason
         self._shutdown(reason)
 
-    def _enter_realtime(self) -> None:
-        """Run this process at ``config.realtime_priority`` (SCHED_FIFO) while the backend is open."""
-        prio = self.config.realtime_priority
-        if prio == 0:
-            return
-        saved = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-        except PermissionError:
-            raise HardwareError(
-                f"realtime_priority {prio} needs root or CAP_SYS_NICE; set it to 0 to run without"
-            ) from None
-        self._saved_sched = saved
-
-    def _leave_realtime(self) -> None:
-        if self._saved_sched is not None:
-            policy, prio = self._saved_sched
-            try:
-                os.sched_setscheduler(0, policy, os.sched_param(prio))
-            except OSError:
-                pass
-            self._saved_sched = None
-
-    def _stop_motors(self) -> list[int]:
-        """Goal Velocity 0 and torque off on every motor (5 tries each); the IDs that acknowledged both."""
-        done = []
-        for i in self._ids:
-            acked = 0
-            for name, value in (("Goal_Velocity", 0), ("Torque_Enable", 0)):
-                for attempt in range(5):
-                    self.bus.recover()
-                    try:
-                        self.bus.write(name, i, value)
-                        acked += 1
-                        break
-                    except BusError as e:
-                        if e.kind == "port":
-                            break
-                        time.sleep(0.002 * (attempt + 1))  # let a late reply drain
-                    except Exception:  # noqa: BLE001
-                        break
-            if acked == 2:
-                done.append(i)
-        return done
-
     def _shutdown(self, reason: str) -> None:
         """Stop the motors, close the port, write the ``safe_stop`` log row, close the log."""
-        done: list[int] = []
-        if self.bus.is_open:
-            done = self._stop_motors()
-            self.bus.close()
-        missing = [i for i in self._ids if i not in done]
-        if not missing:
-            outcome = f"Goal Velocity 0 and torque off on ids {done}"
-        else:
-            outcome = (
-                f"torque-off not acknowledged by ids {missing} (port lost?): their Bus Watchdog "
-                f"({self.config.bus_watchdog_s:g} s) stops them, torque stays on"
-            )
+        outcome = faults.stop_motors(self.bus, self.config)
         try:
             self._log_event(f"safe_stop: {reason}; {outcome}")
         except Exception:  # noqa: BLE001
             pass
-        if self._log_file is not None:
-            try:
-                self._log_file.flush()
-                self._log_file.close()
-            except Exception:  # noqa: BLE001
-                pass
-            self._log_file = None
-            self._log = None
-        self._leave_realtime()
+        self._log.close()
+        leave_realtime(self._saved_sched)
+        self._saved_sched = None
         self._closed = True
 
     def close(self) -> None:
@@ -789,47 +496,6 @@ class DynamixelBackend(Backend):
     def closed(self) -> bool:
         """Whether the backend has been closed (normally or by a safe stop)."""
         return self._closed
-
-
-class _RetryingBus:
-    """Single-register reads/writes of a :class:`MotorBus` with bounded retries (setup traffic)."""
-
-    def __init__(self, bus: MotorBus, retries: int) -> None:
-        self.bus = bus
-        self.retries = retries
-
-    def _call(self, fn: Any, *args: Any) -> Any:
-        for attempt in range(self.retries + 1):
-            try:
-                return fn(*args)
-            except BusError as e:
-                if e.kind not in ("timeout", "corrupt") or attempt == self.retries:
-                    raise
-        raise AssertionError("unreachable")
-
-    def ping(self, dxl_id: int) -> int:
-        return int(self._call(self.bus.ping, dxl_id))
-
-    def read(self, name: str, dxl_id: int) -> int:
-        return int(self._call(self.bus.read, name, dxl_id))
-
-    def write(self, name: str, dxl_id: int, value: int) -> None:
-        self._call(self.bus.write, name, dxl_id, value)
-
-
-#: the deadline wait sleeps until this close to the deadline, then spins (sleep overshoots ~0.1 ms)
-SPIN_MARGIN_S = 5e-4
-
-
-def _wait_until(t: float) -> float:
-    """Sleep, then spin the last ``SPIN_MARGIN_S``, until ``time.perf_counter() >= t``; return the time."""
-    while True:
-        now = time.perf_counter()
-        left = t - now
-        if left <= 0:
-            return now
-        if left > SPIN_MARGIN_S:
-            time.sleep(left - SPIN_MARGIN_S)
 
 
 __all__ = ["LOG_COLUMNS", "DynamixelBackend", "HardwareError"]
