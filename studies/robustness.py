@@ -52,8 +52,7 @@ from studies.sweep import run_sweep
 
 #: The one place that names the study's policies, in report order: open-loop SCP, the SCP-MPC variants
 #: (see :data:`MPC_NOTES`), PD (the paper's, unsaturated) and PD saturated at the actuator limits, and
-#: the shipped learned policies. Registered names the registry does not have (any more) are left out
-#: (:func:`study_policies`), so the study follows the registry's SCP-MPC variants.
+#: the shipped learned policies. A name the registry does not have raises (:func:`study_policies`).
 STUDY_POLICIES = (
     "scp",
     "mpc",
@@ -67,11 +66,18 @@ STUDY_POLICIES = (
 
 
 def study_policies(candidates: Sequence[str] = STUDY_POLICIES) -> tuple[str, ...]:
-    """``candidates`` without the registered names the registry lacks (``learned:`` specs are kept)."""
+    """``candidates`` as a tuple, checked against the registry (``learned:`` specs pass unchecked).
+
+    Raises:
+        ValueError: naming a candidate the registry does not have, and the registered names.
+    """
     from policies.registry import policy_names
 
-    have = set(policy_names())
-    return tuple(p for p in candidates if p.startswith("learned:") or p in have)
+    have = policy_names()
+    unknown = [p for p in candidates if not p.startswith("learned:") and p not in have]
+    if unknown:
+        raise ValueError(f"unknown study policies {unknown}; registered: {list(have)} (or learned:NAME)")
+    return tuple(candidates)
 
 
 #: The default study's policies (:data:`STUDY_POLICIES` as registered).

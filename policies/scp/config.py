@@ -28,8 +28,8 @@ QP_SOLVERS: tuple[str, ...] = ("piqp", "osqp")
 SCP_SOLVERS: tuple[str, ...] = (*QP_SOLVERS, "cvxpy", "cvxpy_rebuild")
 TRUST_REGIONS: tuple[str, ...] = ("fixed", "adaptive")
 #: ``converged``: a finished plan within every limit that ends at the goal (end-effector within
-#: ``goal_tolerance``, slower than ``speed_tolerance``); ``goal_not_reached``: a settled plan within the
-#: limits that ends short of the goal (``ScpResult.binding`` says which limit stops it);
+#: ``goal_tolerance[0]`` of it, slower than ``goal_tolerance[1]``); ``goal_not_reached``: a settled plan
+#: within the limits that ends short of the goal (``ScpResult.binding`` says which limit stops it);
 #: ``infeasible``: no plan within the limits (a subproblem without solution, or a settled plan still
 #: beyond a limit); ``max_iterations``; ``failed`` (solver error, trust-region collapse, closed-loop check).
 STATUSES: tuple[str, ...] = ("converged", "goal_not_reached", "max_iterations", "infeasible", "failed")
@@ -41,8 +41,11 @@ PRESETS: dict[str, dict[str, Any]] = {"safe": {}, "paper": {"speed_limits": Fals
 # --- SCvx constants no caller tunes (Mao, Szmuk & Acikmese 2016 use the same roles) --------------------
 TRUST_RADIUS_MIN = 1e-4  # eta_lb: the adaptive radius below which the trust region has collapsed
 TRUST_RADIUS_MAX = 10.0  # eta_ub: the adaptive radius cap (SI units of states and scaled inputs)
-TRUST_SHRINK = 0.5  # beta_sh: radius factor on a poor step (ratio < rho1)
-TRUST_GROW = 2.0  # beta_gr: radius factor on a good step (ratio >= rho2)
+RHO0 = 0.0  # rho_0: accept a step if actual / predicted merit decrease >= RHO0
+RHO1 = 0.25  # rho_1: ... shrink the radius below RHO1
+RHO2 = 0.7  # rho_2: ... grow it from RHO2 on
+TRUST_SHRINK = 0.5  # beta_sh: radius factor on a poor step (ratio < RHO1)
+TRUST_GROW = 2.0  # beta_gr: radius factor on a good step (ratio >= RHO2)
 STEP_TOL = 1e-6  # stop when the iterate moves less than this (infinity norm), the paper's rule
 # --- this planner's constants (docs/scp_design.md has the measurements) --------------------------------
 VC_WEIGHT_ROLLOUT = 1e3  # lambda with feedback rollouts (iterates feasible; 10 collapsed the radius)
@@ -82,6 +85,15 @@ def _diag(name: str, v: Any, n: int) -> tuple[float, ...]:
     return tuple(float(a) for a in arr)
 
 
+def _tolerance(v: Any) -> tuple[float, float]:
+    arr = np.asarray(v, dtype=float).reshape(-1)
+    if arr.shape != (2,) or not np.all(np.isfinite(arr) & (arr > 0)):
+        raise ValueError(
+            f"goal_tolerance must be 2 finite numbers > 0 (end-effector distance m, speed m/s), got {v!r}"
+        )
+    return float(arr[0]), float(arr[1])
+
+
 def _check(ok: bool, message: str) -> None:
     if not ok:
         raise ValueError(message)
@@ -107,17 +119,13 @@ class ScpConfig:
     # SCvx (Mao, Szmuk & Acikmese 2016)
     trust_region: str | None = None  # fixed (the paper's: every step taken) or adaptive (SCvx ratio test)
     trust_radius: float = 1.0  # eta_init: infinity-norm radius on states and (scaled) inputs
-    rho0: float = 0.0  # accept a step if actual / predicted merit decrease >= rho0
-    rho1: float = 0.25  # ... shrink the radius below rho1
-    rho2: float = 0.7  # ... grow it from rho2 on
     virtual_control_weight: float | None = None  # lambda of the L1 virtual control; inf: none (hard)
     virtual_control_tol: float = 1e-6  # converged only if |v|_1 + |s|_1 <= this * N
     cost_tol: float = 1e-6  # eps_abs: stop on |J_i - J_i-1| < cost_tol (adaptive: predicted too)
     stationarity_tol: float = 1e-4  # eps_rel: stop when predicted decrease < cost_tol + this * J
     max_iterations: int = 50  # iteration cap (linearizations)
     # the goal test of a settled plan (the env's success test): else status goal_not_reached
-    goal_tolerance: float = 0.03  # end-effector distance of the plan's final state from the goal, m
-    speed_tolerance: float = 0.05  # end-effector speed at the plan's final state, m/s
+    goal_tolerance: tuple[float, float] = (0.03, 0.05)  # final end-effector distance (m), speed (m/s)
     # this planner
     feedback_rollout: bool | None = None  # every iterate a TV-LQR closed-loop rollout; torque default
     tail_aids: bool | None = None  # the SCvx tail safeguards (docs/scp_design.md); torque default
@@ -138,9 +146,7 @@ class ScpConfig:
                 not isinstance(v, bool) and int(v) == v and v >= 1,
                 f"{name} must be an integer >= 1, got {v!r}",
             )
-        positive: tuple[str, ...] = ("dt", "trust_radius", "cost_tol", "virtual_control_tol")
-        positive += ("goal_tolerance", "speed_tolerance")
-        for name in positive:
+        for name in ("dt", "trust_radius", "cost_tol", "virtual_control_tol"):
             v = getattr(self, name)
             _check(bool(np.isfinite(v) and v > 0), f"{name} must be finite and > 0, got {v!r}")
         r_lo, r_hi = TRUST_RADIUS_MIN, TRUST_RADIUS_MAX
@@ -148,10 +154,9 @@ class ScpConfig:
             r_lo <= self.trust_radius <= r_hi,
             f"trust_radius must be in [{r_lo}, {r_hi}], got {self.trust_radius}",
         )
-        _check(0.0 <= self.rho0 < self.rho1 < self.rho2 < 1.0,
-               f"need 0 <= rho0 < rho1 < rho2 < 1, got {self.rho0}, {self.rho1}, {self.rho2}")  # fmt: skip
         _check(bool(np.isfinite(self.stationarity_tol) and self.stationarity_tol >= 0),
                f"stationarity_tol must be finite and >= 0, got {self.stationarity_tol!r}")  # fmt: skip
+        object.__setattr__(self, "goal_tolerance", _tolerance(self.goal_tolerance))
         w = self.virtual_control_weight
         _check(w is None or bool(w > 0), f"virtual_control_weight must be > 0 (inf: none) or None, got {w!r}")
         e = self.solver_eps
@@ -196,7 +201,7 @@ class ScpConfig:
         base: dict[str, Any] = {
             "dynamics": config.dynamics, "params": config.params, "u_max": tuple(config.u_max),
             "dt": config.dt, "substeps": config.substeps, "Q": tuple(config.Q), "R": tuple(config.R),
-            "goal_tolerance": config.goal_tolerance, "speed_tolerance": config.speed_tolerance,
+            "goal_tolerance": (config.goal_tolerance, config.speed_tolerance),
         }  # fmt: skip
         return cls(**{**base, **preset_fields(preset), **overrides})
 

@@ -395,9 +395,9 @@ class SCPPlanner:
                          "j_pen": step.merit, "predicted": step.predicted, "actual": st.merit - step.merit,
                          "v": step.vnorm, "step": step.step, "gap": st.gap})  # fmt: skip
         st.radius = self._next_radius(st, step.ratio, step.step_tr)
-        if step.ratio < self.config.rho0 and self._aids:
+        if step.ratio < cfg.RHO0 and self._aids:
             self._backtrack(st, step)
-        return step.ratio >= self.config.rho0
+        return step.ratio >= cfg.RHO0
 
     def _ratio(self, merit: float, lin: float, merit_new: float) -> float:
         """rho = (J~(old) - J~(new)) / (J~(old) - L(new)); -inf rejects. A model predicting no decrease
@@ -416,8 +416,8 @@ class SCPPlanner:
         """SCvx step 5, the radius update; a rejected step's radius is shrunk below the step it took (a
         radius the step did not reach would return the same step), with the tail aids by the quadratic
         interpolation a* = 1 / (2 (1 - rho)) of the merit along it (Conn, Gould & Toint 17.1)."""
-        c, radius = self.config, st.radius
-        if ratio < c.rho0:
+        radius = st.radius
+        if ratio < cfg.RHO0:
             f = cfg.TRUST_SHRINK
             if self._aids:
                 a = 0.5 / (1.0 - ratio) if np.isfinite(ratio) else 0.0
@@ -425,9 +425,9 @@ class SCPPlanner:
             return max(min(radius, step_tr) * f, cfg.TRUST_RADIUS_MIN * 0.999)
         if self._second_order and step_tr < (1.0 - 1e-3) * radius:
             self._fit_curvature(st, ratio)
-        if ratio < c.rho1:
+        if ratio < cfg.RHO1:
             return max(radius * cfg.TRUST_SHRINK, cfg.TRUST_RADIUS_MIN)
-        if ratio >= c.rho2:
+        if ratio >= cfg.RHO2:
             return min(radius * cfg.TRUST_GROW, cfg.TRUST_RADIUS_MAX)
         return radius
 
@@ -440,7 +440,7 @@ class SCPPlanner:
                 st.model_scale = max(0.5 * st.model_scale, cfg.MODEL_SCALE_MIN)
             else:
                 st.hess_scale *= 0.5
-        elif ratio < self.config.rho2:
+        elif ratio < cfg.RHO2:
             if st.model_scale < 1.0:
                 st.model_scale = min(1.0, 2.0 * st.model_scale)
             else:
@@ -450,7 +450,7 @@ class SCPPlanner:
         """Tail aid: along a rejected step try alpha = 1/2, ... (closed-loop rollouts with the step's
         gains, no QP) and take the first whose merit decrease is >= rho1 alpha times the predicted one
         (Nocedal & Yuan 1998); ``step`` becomes it and the radius that shorter step."""
-        c, p = self.config, self.problem
+        p = self.problem
         if step.gains is None:
             return
         dx, du = step.xq - st.xs, step.uq - st.us
@@ -463,7 +463,7 @@ class SCPPlanner:
                 xe, ue = rollouts.closed_loop(p, xt, ut, step.gains, st.x0)
             me = self._merit(st, xe, ue)
             ratio = (st.merit - me) / (alpha * step.predicted) if step.predicted > 0 else -np.inf
-            if np.isfinite(ratio) and ratio >= c.rho1:
+            if np.isfinite(ratio) and ratio >= cfg.RHO1:
                 step.xs, step.us, step.merit, step.ratio = xe, ue, me, float(ratio)
                 st.gap = float(np.max(np.abs(xe - xt)))
                 st.radius = max(alpha * step.step_tr, cfg.TRUST_RADIUS_MIN)
@@ -538,13 +538,14 @@ class SCPPlanner:
             st.status = "infeasible"
             worst = ", ".join(f"{n} by {values[n]:.3g}" for n in beyond)
             st.message = f"settled beyond a limit ({worst}); ends {err:.3g} m from the goal"
-        elif err > c.goal_tolerance or speed > c.speed_tolerance:
+        elif err > c.goal_tolerance[0] or speed > c.goal_tolerance[1]:
             st.status = "goal_not_reached"
             held = ", ".join(riding) if riding else "the horizon (no limit active)"
             outside = self._goal_outside(st.x_goal)
+            tol_err, tol_speed = c.goal_tolerance
             st.message = (
-                f"settled {err:.3g} m from the goal (tolerance {c.goal_tolerance:g} m), end-effector speed "
-                f"{speed:.3g} m/s (tolerance {c.speed_tolerance:g}); held by {held}" + outside
+                f"settled {err:.3g} m from the goal (tolerance {tol_err:g} m), end-effector speed "
+                f"{speed:.3g} m/s (tolerance {tol_speed:g}); held by {held}" + outside
             )
 
     def _goal_outside(self, x_goal: FloatArray) -> str:

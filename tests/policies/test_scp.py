@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from policies.scp import PAPER_P, PAPER_Q, PAPER_R, ScpConfig, SCPPlanner, StageConstraint
-from reachboom_gym.config import ACTUATOR_LIMIT_PRESETS, PAPER_REACH_GOAL, PAPER_REACH_INIT
+from reachboom_gym.config import ACTUATOR_LIMIT_PRESETS, PAPER_REACH_GOAL, PAPER_REACH_INIT, EnvConfig
 from reachboom_gym.model import (
     BoomParams,
     accel_matrices,
@@ -207,6 +207,27 @@ def test_torque_models_by_name_converge(model: str) -> None:
 def test_bad_config_raises(kwargs: dict) -> None:
     with pytest.raises(ValueError):
         ScpConfig(**kwargs)
+
+
+@pytest.mark.parametrize("bad", [0.03, (0.03,), (0.03, 0.0), (np.inf, 0.05), (0.03, 0.05, 0.1)])
+def test_goal_tolerance_is_a_distance_and_a_speed(bad: object) -> None:
+    with pytest.raises(ValueError, match=r"goal_tolerance must be 2 finite numbers > 0 .*m/s.*got"):
+        ScpConfig(goal_tolerance=bad)  # type: ignore[arg-type]
+    assert ScpConfig(goal_tolerance=[0.01, 0.02]).goal_tolerance == (0.01, 0.02)
+    assert ScpConfig.from_env_config(EnvConfig(goal_tolerance=0.02, speed_tolerance=0.04)).goal_tolerance == (
+        0.02,
+        0.04,
+    )
+
+
+def test_the_goal_test_reads_both_tolerances() -> None:
+    """A converged plan (at the goal, at rest) fails the goal test once either tolerance is below it."""
+    ok = SCPPlanner(ScpConfig.paper()).plan(X0, XG)
+    assert ok.status == "converged", ok.message
+    tight_speed = SCPPlanner(ScpConfig.paper(goal_tolerance=(0.03, 0.5 * ok.final_speed))).plan(X0, XG)
+    assert tight_speed.status == "goal_not_reached" and "m/s (tolerance" in tight_speed.message
+    tight_dist = SCPPlanner(ScpConfig.paper(goal_tolerance=(0.5 * ok.final_error, 0.05))).plan(X0, XG)
+    assert tight_dist.status == "goal_not_reached"
 
 
 def test_bad_plan_inputs_raise() -> None:

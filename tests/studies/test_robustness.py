@@ -81,8 +81,12 @@ def test_policy_lists_follow_the_registry(monkeypatch: pytest.MonkeyPatch) -> No
 
     assert study_policies() == DEFAULT_POLICIES
     assert DEFAULT_STRESS_POLICIES == ("mpc", "mpc_robust")
+    assert study_policies(["mpc", "learned:anything"]) == ("mpc", "learned:anything")
     monkeypatch.delitem(registry._REGISTRY, "mpc_paper")
-    assert "mpc_paper" not in study_policies() and "learned:ppo" in study_policies()
+    with pytest.raises(ValueError, match=r"unknown study policies \['mpc_paper'\]; registered: \[.*'mpc'"):
+        study_policies()
+    with pytest.raises(ValueError, match="nope"):
+        study_policies(["pd", "nope"])
 
 
 def test_combined_cells_are_checked() -> None:
