@@ -12,7 +12,8 @@ the suites run also replace their rows in the results folder's ``benchmark.json`
 suite can be re-measured without re-running the others; the torque suites write their own tables there
 too (``torque.*``, ``torque_mpc.*``). The results folder is ``out/benchmark/`` (git-ignored) by default
 and the tracked ``docs/results/`` with ``--docs`` (full budget only). ``--budget small`` is the CI
-smoke run (tiny sample sizes; no tables).
+smoke run (tiny sample sizes; no tables). ``--rerender`` runs nothing: it rewrites the torque suites'
+pages from the JSON stored beside them (``--docs``: in docs/results/).
 """
 
 from __future__ import annotations
@@ -27,39 +28,11 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from reachboom_gym import cli
-from studies.benchmarks import load_suite, suite_names
+from studies.benchmarks import load_suite, rerender, results_markdown, suite_names
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT_DIR = Path("out/benchmark")
 DOCS_DIR = ROOT / "docs" / "results"
-
-
-def markdown_table(rows: list[dict], meta: dict) -> str:
-    """The benchmark rows as a markdown table (for README.md via scripts/update_readme.py).
-
-    ``meta["suites"]`` (optional): suite -> {"when": ISO time, "load": 1-min load average at its start}.
-    """
-    lines = [
-        f"Measured by `python scripts/benchmark.py` (budget {meta['budget']}, Python {meta['python']}, "
-        f"{meta['machine']}, {os.cpu_count()} cores).",
-        "",
-    ]
-    suites = meta.get("suites") or {}
-    if suites:
-        when = ", ".join(
-            f"{name} {info['when']} (load {info['load']:.1f})" for name, info in sorted(suites.items())
-        )
-        lines += [f"When each suite ran (UTC) and the 1-minute load average as it started: {when}.", ""]
-    lines += [
-        "| suite | benchmark | value | unit | target | ok |",
-        "|---|---|---:|---|---|---|",
-    ]
-    for r in rows:
-        ok = {True: "yes", False: "**no**", None: ""}[r["ok"]]
-        lines.append(
-            f"| {r['suite']} | {r['name']} | {r['value']:.4g} | {r['unit']} | {r['target']} | {ok} |"
-        )
-    return "\n".join(lines) + "\n"
 
 
 def merge_results(store: Path, rows: list[dict], suites: dict[str, dict]) -> tuple[list[dict], dict]:
@@ -88,6 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--budget", choices=("small", "full"), default="full")
     ap.add_argument("--suites", default=",".join(suite_names()), help="comma-separated suite names")
     ap.add_argument("--docs", action="store_true", help="results folder docs/results/ (full budget only)")
+    ap.add_argument(
+        "--rerender",
+        action="store_true",
+        help="rewrite the suites' own pages (torque.md, torque_mpc.md) from their JSON in the results folder",
+    )
     ap.add_argument("--out", type=Path, default=None, help=f"this run's rows (default {OUT_DIR}/rows.json)")
     ap.add_argument(
         "--md",
@@ -118,6 +96,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.docs and args.budget != "full":
         ap.error(f"--docs records the full budget's measurements; got --budget {args.budget}")
     paths = output_paths(args)
+    if args.rerender:
+        for name in names:
+            if rerender(name, paths["results"]):
+                print(f"rewrote {name}'s page in {paths['results']}")
+        return 0
     # The torque suites write their tables to REACHBOOM_RESULTS (unless the caller chose a folder).
     chosen = os.environ.get("REACHBOOM_RESULTS")
     os.environ["REACHBOOM_RESULTS"] = chosen or str(paths["results"])
@@ -150,6 +133,7 @@ def _run(names: list[str], budget: str, paths: dict[str, Path], merge: bool) -> 
             out.write_text(json.dumps({"budget": budget, "rows": rows}, indent=2))
         print(f"# suite {name} took {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     meta = {"python": platform.python_version(), "machine": platform.machine(), "budget": budget}
+    meta["cores"] = os.cpu_count()
     out.write_text(json.dumps({**meta, "rows": rows}, indent=2))
     md = paths.get("md")
     if md is not None:
@@ -157,7 +141,7 @@ def _run(names: list[str], budget: str, paths: dict[str, Path], merge: bool) -> 
         if merge:  # the README's table: this run's suites replace theirs, the rest are kept
             table_rows, facts = merge_results(md.with_suffix(".json"), rows, ran)
         md.parent.mkdir(parents=True, exist_ok=True)
-        md.write_text(markdown_table(table_rows, {**meta, "suites": facts}))
+        md.write_text(results_markdown(table_rows, {**meta, "suites": facts}))
         print(f"wrote {md}")
     print(f"wrote {out}")
     return 0

@@ -175,15 +175,15 @@ HEADLINE_ROWS: tuple[tuple[str, Callable[[Path], str], str], ...] = (
 
 def headline(results_dir: Path) -> str:
     """The headline-results table (markdown, links relative to the root) from ``results_dir``'s files."""
-    lines = [
-        "Computed by `scripts/update_readme.py` from `docs/results/`; each page has the full tables.",
-        "",
-        "| result | measured | page |",
-        "|---|---|---|",
+    from studies.report import Column, markdown_table
+
+    rows = [
+        {"result": what, "measured": build(results_dir), "page": f"[{Path(page.split('#')[0]).stem}]({page})"}
+        for what, build, page in HEADLINE_ROWS
     ]
-    for what, build, page in HEADLINE_ROWS:
-        lines.append(f"| {what} | {build(results_dir)} | [{Path(page.split('#')[0]).stem}]({page}) |")
-    return "\n".join(lines) + "\n"
+    intro = "Computed by `scripts/update_readme.py` from `docs/results/`; each page has the full tables."
+    columns: list[Column] = [("result", "result"), ("measured", "measured"), ("page", "page")]
+    return "\n".join([intro, "", *markdown_table(rows, columns)]) + "\n"
 
 
 def fill_headline(text: str, results_dir: Path, page_dir: str = ".") -> str:

@@ -45,6 +45,7 @@ from reachboom_gym.config import (
 )
 from reachboom_gym.model import forward_kinematics, inverse_kinematics
 from reachboom_gym.plotting import save_figure
+from studies.report import Column, markdown_table
 
 FloatArray = NDArray[np.float64]
 
@@ -1419,6 +1420,17 @@ def plot_hardware(hw: HardwareRun, out_dir: str | Path) -> list[Path]:
 
 
 # ------------------------------------------------------------------------------------------- report
+#: The claims table's columns (rows: :class:`Claim` as dicts).
+CLAIM_COLUMNS: list[Column] = [
+    ("#", "id"), ("where", "section"), ("the paper says", "paper"), ("we measured", "measured"),
+    ("verdict", "verdict", lambda v: f"**{v}**"),
+]  # fmt: skip
+#: The "Where we differ" table's columns (rows: :class:`Difference` as dicts).
+DIFFERENCE_COLUMNS: list[Column] = [
+    ("topic", "topic"), ("the paper (as printed)", "paper"), ("ours", "ours"), ("what it changes", "effect"),
+]  # fmt: skip
+
+
 @dataclass
 class ReproductionReport:
     """Everything :func:`reproduce` measured.
@@ -1473,19 +1485,12 @@ class ReproductionReport:
         )
 
     def claims_markdown(self) -> str:
-        """The claims table (markdown)."""
-        head = "| # | where | the paper says | we measured | verdict |\n|---|---|---|---|---|\n"
-        rows = [
-            f"| {c.id} | {c.section} | {_md(c.paper)} | {_md(c.measured)} | **{c.verdict}** |"
-            for c in self.claims
-        ]
-        return head + "\n".join(rows) + "\n"
+        """The claims table (markdown), one row per :class:`Claim`."""
+        return "\n".join(markdown_table([asdict(c) for c in self.claims], CLAIM_COLUMNS)) + "\n"
 
     def differences_markdown(self) -> str:
-        """The "Where we differ" table (markdown)."""
-        head = "| topic | the paper (as printed) | ours | what it changes |\n|---|---|---|---|\n"
-        rows = [f"| {d.topic} | {_md(d.paper)} | {_md(d.ours)} | {_md(d.effect)} |" for d in self.differences]
-        return head + "\n".join(rows) + "\n"
+        """The "Where we differ" table (markdown), one row per difference."""
+        return "\n".join(markdown_table([asdict(d) for d in self.differences], DIFFERENCE_COLUMNS)) + "\n"
 
     def markdown(self, figure_prefix: str = "") -> str:
         """The results page: summary, claims table, rules, differences, figures."""
@@ -1511,10 +1516,6 @@ class ReproductionReport:
                 + "\n"
             )
         return "\n".join(parts)
-
-
-def _md(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
 
 
 def _jsonable(o: Any) -> Any:

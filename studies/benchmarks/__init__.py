@@ -13,9 +13,18 @@ import pkgutil
 import statistics
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
+from studies.report import Column, markdown_table
+
 Row = dict[str, Any]
+
+#: The columns of the benchmark table (``results_markdown``).
+ROW_COLUMNS: list[Column] = [
+    ("suite", "suite"), ("benchmark", "name"), ("value", "value", ".4g"), ("unit", "unit"),
+    ("target", "target"), ("ok", "ok", lambda ok: "yes" if ok else "**no**"),
+]  # fmt: skip
 
 
 def suite_names() -> list[str]:
@@ -27,6 +36,16 @@ def load_suite(name: str) -> Callable[[str], list[Row]]:
     """The ``run`` function of the suite module ``name``."""
     fn: Callable[[str], list[Row]] = importlib.import_module(f"{__name__}.{name}").run
     return fn
+
+
+def rerender(name: str, folder: Path) -> bool:
+    """Rewrite suite ``name``'s page in ``folder`` from its stored JSON there (nothing re-run); False if
+    the suite writes no page of its own."""
+    module = importlib.import_module(f"{__name__}.{name}")
+    if not hasattr(module, "rerender"):
+        return False
+    module.rerender(folder)
+    return True
 
 
 def time_call(fn: Callable[[], object], repeat: int, warmup: int = 3) -> list[float]:
@@ -58,3 +77,21 @@ def row(
 ) -> Row:
     """One benchmark row (see the module docstring)."""
     return {"suite": suite, "name": name, "value": value, "unit": unit, "target": target, "ok": ok, **extra}
+
+
+def results_markdown(rows: list[Row], meta: dict[str, Any]) -> str:
+    """The benchmark rows as a markdown page (``benchmark.md``, spliced into the docs).
+
+    ``meta``: ``budget``, ``python``, ``machine``, ``cores`` and optionally ``suites``: suite ->
+    {"when": ISO time, "load": 1-min load average at its start}.
+    """
+    lines = [
+        f"Measured by `python scripts/benchmark.py` (budget {meta['budget']}, Python {meta['python']}, "
+        f"{meta['machine']}, {meta['cores']} cores).",
+        "",
+    ]
+    suites = meta.get("suites") or {}
+    if suites:
+        when = ", ".join(f"{name} {s['when']} (load {s['load']:.1f})" for name, s in sorted(suites.items()))
+        lines += [f"When each suite ran (UTC) and the 1-minute load average as it started: {when}.", ""]
+    return "\n".join(lines + markdown_table(rows, ROW_COLUMNS)) + "\n"

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from studies.benchmarks import results_markdown
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -70,5 +72,6 @@ def test_merge_results_replaces_only_the_suites_run(tmp_path: Path) -> None:
     rows, out = mod.merge_results(store, new, {"env": {"when": "t1", "load": 2.5}})  # type: ignore[attr-defined]
     assert [(r["suite"], r["name"]) for r in rows] == [("env", "b2"), ("model", "a")]
     assert out == {"model": {"when": "t0", "load": 1.0}, "env": {"when": "t1", "load": 2.5}}
-    md = mod.markdown_table(rows, {"budget": "full", "python": "3", "machine": "x", "suites": out})  # type: ignore[attr-defined]
+    meta = {"budget": "full", "python": "3", "machine": "x", "cores": 2, "suites": out}
+    md = results_markdown(rows, meta)
     assert "env t1 (load 2.5)" in md and "| env | b2 | 5 | ms |  | yes |" in md
