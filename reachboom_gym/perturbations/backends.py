@@ -24,11 +24,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from reachboom_gym.backends.base import Backend, FloatArray
-from reachboom_gym.model import BoomParams, jacobian, mass_diagonal
-from reachboom_gym.model.kinematics import SQRT2
+from reachboom_gym.model import BoomParams, discrete_step, jacobian, mass_diagonal
 from reachboom_gym.model.plant import check_plant, limit_floats
-
-_INV_SQRT2 = 1.0 / SQRT2
+from reachboom_gym.model.scalar import qdd_terms, torque_constants
 
 
 def _triple(name: str, value: ArrayLike, minimum: float = 0.0) -> tuple[float, float, float]:
@@ -102,65 +100,6 @@ def _require_accel(backend: Backend, who: str) -> None:
 
 
 # ------------------------------------------------------------------------------------ torque plant
-class _LagrangianFloats:
-    """The ``lagrangian`` model's M (diagonal), C qd and G(q) in Python floats (one state, fast).
-
-    Same formulas as :mod:`reachboom_gym.model.dynamics` (tests compare them to 1e-12).
-    """
-
-    def __init__(self, params: BoomParams) -> None:
-        self.alpha, self.beta = params.ee_mass, params.boom_density / 3.0
-        self.lam, self.mee = params.boom_density, params.ee_mass
-        self.arm = tuple(float(a) for a in params.armature)
-        self.g = tuple(float(v) for v in params.gravity_vector)
-
-    def terms(self, x: list[float]) -> tuple[float, float, float, float, float, float]:
-        """(m0, m1, m2, b0, b1, b2): M's diagonal and b = C(q, qd) qd + G(q) at state x (6 floats)."""
-        t1, t2, d3, w1, w2, w3 = x
-        alpha, beta, lam, mee = self.alpha, self.beta, self.lam, self.mee
-        ir = (alpha + beta * d3) * d3 * d3
-        dir_ = (2.0 * alpha + 3.0 * beta * d3) * d3
-        s2t, c2t = math.sin(2.0 * t2), math.cos(2.0 * t2)
-        h = 0.5 * (1.0 - s2t)
-        m11_2, m11_3 = -ir * c2t, dir_ * h
-        cq0 = (m11_2 * w2 + m11_3 * w3) * w1
-        cq1 = dir_ * w3 * w2 - 0.5 * m11_2 * w1 * w1
-        cq2 = 0.5 * lam * w3 * w3 - 0.5 * (m11_3 * w1 * w1 + dir_ * w2 * w2)
-        c1, s1, c2, s2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
-        gx, gy, gz = self.g
-        ug = 0.5 * (s2 * (c1 + 1.0) - c2 * (c1 - 1.0)) * gx - s1 * (c2 - s2) * _INV_SQRT2 * gy
-        ug += 0.5 * (c2 * (c1 + 1.0) - s2 * (c1 - 1.0)) * gz
-        du1g = -0.5 * s1 * (s2 - c2) * gx - c1 * (c2 - s2) * _INV_SQRT2 * gy - 0.5 * s1 * (c2 - s2) * gz
-        du2g = 0.5 * (c2 * (c1 + 1.0) + s2 * (c1 - 1.0)) * gx + s1 * (c2 + s2) * _INV_SQRT2 * gy
-        du2g += 0.5 * (-s2 * (c1 + 1.0) - c2 * (c1 - 1.0)) * gz
-        k = mee * d3 + 0.5 * lam * d3 * d3
-        dk = mee + lam * d3
-        a = self.arm
-        return (
-            ir * h + a[0],
-            ir + a[1],
-            mee + lam * d3 + a[2],
-            cq0 - du1g * k,
-            cq1 - du2g * k,
-            cq2 - ug * dk,
-        )
-
-    def deriv(self, x: list[float], tau: tuple[float, float, float]) -> list[float]:
-        """x_dot (6 floats) under torques/force tau (N*m, N*m, N)."""
-        m0, m1, m2, b0, b1, b2 = self.terms(x)
-        return [x[3], x[4], x[5], (tau[0] - b0) / m0, (tau[1] - b1) / m1, (tau[2] - b2) / m2]
-
-
-def _rk4(f: _LagrangianFloats, x: list[float], tau: tuple[float, float, float], h: float) -> list[float]:
-    k1 = f.deriv(x, tau)
-    k2 = f.deriv([a + 0.5 * h * b for a, b in zip(x, k1, strict=True)], tau)
-    k3 = f.deriv([a + 0.5 * h * b for a, b in zip(x, k2, strict=True)], tau)
-    k4 = f.deriv([a + h * b for a, b in zip(x, k3, strict=True)], tau)
-    return [
-        a + (h / 6.0) * (p + 2.0 * q + 2.0 * r + s) for a, p, q, r, s in zip(x, k1, k2, k3, k4, strict=True)
-    ]
-
-
 class ComputedTorqueBackend(Backend):
     """An ``accel`` backend whose plant is the ``lagrangian`` torque model (gravity, Coriolis, armature).
 
@@ -230,8 +169,7 @@ class ComputedTorqueBackend(Backend):
         self._ref = [0.0] * 6
 
     def _set_models(self) -> None:
-        self._plant = _LagrangianFloats(self.plant_params)
-        self._belief = _LagrangianFloats(self.model_params)
+        self._belief = torque_constants(self.model_params, "lagrangian")
         p = self.plant_params
         self._stops = (p.q_min, p.q_max, p.qd_saturation)  # float triples (BoomParams validates them)
 
@@ -263,9 +201,9 @@ class ComputedTorqueBackend(Backend):
         motor = self.plant == "motor"
         contact = [0, 0, 0]
         for _ in range(self.inner_steps):
-            m0, m1, m2, b0, b1, b2 = self._belief.terms(x)
+            m0, m1, m2, r0, r1, r2 = qdd_terms(*x, 0.0, 0.0, 0.0, self._belief)  # r = -(C qd + G)
             tau = []
-            for j, (mj, bj) in enumerate(((m0, b0), (m1, b1), (m2, b2))):
+            for j, (mj, bj) in enumerate(((m0, -r0), (m1, -r1), (m2, -r2))):
                 e = ref[j] - x[j]
                 if e > emax[j] or e < -emax[j]:  # anti-windup: drag the reference along
                     ref[j] = x[j] + (emax[j] if e > 0 else -emax[j])
@@ -276,7 +214,7 @@ class ComputedTorqueBackend(Backend):
                     saturated += 1
                 peak[j] = max(peak[j], abs(t))
                 tau.append(t)
-            x = _rk4(self._plant, x, (tau[0], tau[1], tau[2]), h)
+            x = discrete_step(x, tau, h, self.plant_params, "lagrangian").tolist()
             if motor:
                 limit_floats(x, *self._stops, contact)
             for j in range(3):  # the reference integrates the command exactly over the inner step

@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from reachboom_gym.backends import SimBackend
-from reachboom_gym.model import BoomParams, coriolis, gravity_torque, jacobian, mass_diagonal
+from reachboom_gym.model import BoomParams, gravity_torque, jacobian, mass_diagonal
 from reachboom_gym.perturbations import (
     ComputedTorqueBackend,
     DelayBackend,
@@ -17,25 +15,10 @@ from reachboom_gym.perturbations import (
     ParameterMismatchBackend,
     PushBackend,
 )
-from reachboom_gym.perturbations.backends import _LagrangianFloats
 
 MARS = BoomParams.with_gravity("mars")
 # A pose with a large gravity load on theta2 and the boom (theta2 = -0.6 rad, 1.2 m out).
 POSE = np.array([0.3, -0.6, 1.2, 0.0, 0.0, 0.0])
-
-
-@settings(max_examples=50, deadline=None)
-@given(
-    st.lists(st.floats(-3, 3), min_size=2, max_size=2),
-    st.floats(0.05, 2.0),
-    st.lists(st.floats(-2, 2), min_size=3, max_size=3),
-)
-def test_fast_lagrangian_terms_equal_the_model(angles: list[float], d3: float, qd: list[float]) -> None:
-    x = np.array([angles[0], angles[1], d3, *qd])
-    m0, m1, m2, b0, b1, b2 = _LagrangianFloats(MARS).terms(x.tolist())
-    np.testing.assert_allclose([m0, m1, m2], mass_diagonal(x[:3], MARS, "lagrangian"), rtol=1e-12, atol=1e-15)
-    b = coriolis(x, MARS, "lagrangian") + gravity_torque(x[:3], MARS)
-    np.testing.assert_allclose([b0, b1, b2], b, rtol=1e-11, atol=1e-12)
 
 
 def _hold(backend: ComputedTorqueBackend, steps: int = 30) -> np.ndarray:
