@@ -201,7 +201,9 @@ class ComputedTorqueBackend(Backend):
         motor = self.plant == "motor"
         contact = [0, 0, 0]
         for _ in range(self.inner_steps):
-            m0, m1, m2, r0, r1, r2 = qdd_terms(*x, 0.0, 0.0, 0.0, self._belief)  # r = -(C qd + G)
+            t1, t2, d3, w1, w2, w3 = x
+            # the belief's M diagonal and r = -(C qd + G)
+            m0, m1, m2, r0, r1, r2 = qdd_terms(t1, t2, d3, w1, w2, w3, 0.0, 0.0, 0.0, self._belief)
             tau = []
             for j, (mj, bj) in enumerate(((m0, -r0), (m1, -r1), (m2, -r2))):
                 e = ref[j] - x[j]

@@ -17,46 +17,18 @@ def test_known_values() -> None:
     assert ct.XL430_CONTROL_TABLE["Bus_Watchdog"] == (98, 1)
     assert ct.XL430_W250_MODEL_NUMBER == 1060
     # 4096 ticks = one turn; 265 velocity units = 60.685 rpm; 1000 load units = 100 %
-    assert units.ticks_to_rad(4096) == pytest.approx(2 * np.pi)
-    assert units.velocity_units_to_rpm(265) == pytest.approx(60.685)
-    assert units.velocity_units_to_rad_s(1) == pytest.approx(0.229 * 2 * np.pi / 60)
+    assert 4096 * units.RAD_PER_TICK == pytest.approx(2 * np.pi)
+    assert 265 * ct.RPM_PER_VELOCITY_UNIT == pytest.approx(60.685)
+    assert units.RAD_S_PER_VELOCITY_UNIT == pytest.approx(0.229 * 2 * np.pi / 60)
     assert units.load_units_to_fraction(-1000) == pytest.approx(-1.0)
-    assert units.load_units_to_torque(500, 1.5) == pytest.approx(0.75)
-    assert units.accel_units_to_rad_s2(1) == pytest.approx(214.577 * 2 * np.pi / 3600)
+    assert units.load_units_to_fraction(500) * 1.5 == pytest.approx(0.75)
+    assert units.RAD_S2_PER_ACCEL_UNIT == pytest.approx(214.577 * 2 * np.pi / 3600)
 
 
 def test_registers_do_not_overlap() -> None:
     spans = sorted(ct.XL430_CONTROL_TABLE.values())
     for (a, s), (b, _) in zip(spans, spans[1:], strict=False):
         assert a + s <= b
-
-
-@given(st.floats(-1e7, 1e7))
-def test_ticks_round_trip(t: float) -> None:
-    assert units.rad_to_ticks(units.ticks_to_rad(t)) == pytest.approx(t, abs=1e-6)
-
-
-@given(st.floats(-1e4, 1e4))
-def test_velocity_round_trip(v: float) -> None:
-    assert units.velocity_units_to_rad_s(units.rad_s_to_velocity_units(v)) == pytest.approx(v, abs=1e-9)
-    assert units.velocity_units_to_rpm(units.rpm_to_velocity_units(v)) == pytest.approx(v, abs=1e-9)
-
-
-@given(st.integers(-1000, 1000))
-def test_load_round_trip(n: int) -> None:
-    assert int(units.fraction_to_load_units(units.load_units_to_fraction(n))) == n
-
-
-@given(st.floats(0, 1e5))
-def test_accel_round_trip(a: float) -> None:
-    assert units.accel_units_to_rad_s2(units.rad_s2_to_accel_units(a)) == pytest.approx(
-        a, rel=1e-12, abs=1e-12
-    )
-
-
-def test_load_clips() -> None:
-    assert int(units.fraction_to_load_units(3.0)) == 1000
-    assert int(units.fraction_to_load_units(-3.0)) == -1000
 
 
 @given(st.sampled_from([1, 2, 4]), st.data())

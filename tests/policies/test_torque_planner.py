@@ -218,6 +218,14 @@ def test_model_defaults_and_where_the_tail_aids_act() -> None:
     for kw in ({"dynamics": "accel"}, {"feedback_rollout": False}, {"trust_region": "fixed"}):
         assert not SCPPlanner(torque, tail_aids=True, **kw)._aids
     assert SCPPlanner(torque, solver="cvxpy")._aids  # the reference runs the same algorithm
-    for gone in ("polish", "tail_aids_after", "shrink_interpolation", "feedback_q", "initial_guess"):
+    for gone in (
+        "polish",
+        "tail_aids_after",
+        "shrink_interpolation",
+        "feedback_q",
+        "initial_guess",
+        "rho0",
+        "speed_tolerance",
+    ):
         with pytest.raises(ValueError, match="unknown ScpConfig"):
             SCPPlanner(torque, **{gone: None})

@@ -9,25 +9,13 @@ limits and zeroed where they would drive a joint past its position range *before
 quantized to velocity units with error feedback (a sigma-delta quantizer) so the commanded position
 does not drift by the 0.229 rpm resolution.
 
-Safety, by structure:
-
-* ``close()`` (context manager, ``finally``) sets Goal Velocity 0, torque off, closes the port and
-  writes a ``safe_stop: close()`` log row before closing the CSV log; any exception (including
-  ``KeyboardInterrupt``) inside ``reset``/``step`` first does the same safe stop, then propagates.
-  The row says which motors acknowledged the torque-off: when the port is lost none can, and the
-  motors are stopped by their Bus Watchdog (torque stays on, holding position).
-* The Bus Watchdog is armed (``config.bus_watchdog_s``): if the host stalls, dies, or a script stops
-  stepping without ``close()``, the motors stop themselves one watchdog period after the last packet.
-  A tripped watchdog refuses Goal Velocity writes; ``reset`` and ``step`` notice a silence longer than
-  the watchdog allows (and every health check reads the register), clear it (write 0), zero Goal
-  Velocity, re-arm it and carry on from rest (``info["events"]``: ``watchdog``).
-* A failed read/write is retried within the cycle; ``config.max_retries`` consecutive failures end
-  in a safe stop with :class:`HardwareError` naming the motor and the failure.
-* Hardware Error Status is checked on every reply's Alert bit and decoded into names; a latched
-  error (overload, overheating, voltage...) is a safe stop.
-* The boom's multi-turn position is lost when its motor reboots. A homed boom is marked by its LED
-  (RAM, dark after every power-up or reboot): dark at start means ``homing = "refuse"`` raises and
-  ``"assume_home"`` takes the boom to be at ``home_length``; dark during a run is a safe stop.
+Safety, by structure (each case and its log row: this package's README.md, docs/hardware.md):
+``close()`` (context manager, ``finally``) and any exception in ``reset``/``step`` end in the safe stop
+of :func:`faults.stop_motors` (Goal Velocity 0, torque off, port closed, a ``safe_stop`` log row); the
+armed Bus Watchdog stops the motors when the host goes silent, and a tripped one is cleared and re-armed
+(``info["events"]``: ``watchdog``); failed reads/writes are retried up to ``config.max_retries`` in a
+row; Hardware Error Status (every reply's Alert bit), a torque-off and a rebooted boom (its LED marks it
+homed) are safe stops (:mod:`faults`).
 """
 
 from __future__ import annotations

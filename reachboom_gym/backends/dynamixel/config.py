@@ -83,11 +83,6 @@ class JointConfig:
     position_max: float
     stall_torque: float = XL430_STALL_TORQUE
 
-    @property
-    def is_boom(self) -> bool:
-        """Whether this joint is the prismatic boom."""
-        return self.name == "d3"
-
     def max_ticks_per_s(self) -> float:
         """Shaft speed (ticks/s) needed for ``velocity_limit`` where the calibration is steepest."""
         cal = self.calibration

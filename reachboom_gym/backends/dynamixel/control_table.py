@@ -166,10 +166,8 @@ RPM_PER_VELOCITY_UNIT: Final = 0.229
 PERCENT_PER_LOAD_UNIT: Final = 0.1
 RPM2_PER_ACCEL_UNIT: Final = 214.577  # Profile Acceleration in velocity-based profile, rev/min^2
 BUS_WATCHDOG_UNIT_S: Final = 0.020
-RETURN_DELAY_UNIT_S: Final = 2e-6
 VELOCITY_LIMIT_MAX: Final = 1023
 PROFILE_ACCEL_MAX: Final = 32767
-LOAD_MAX: Final = 1000
 
 
 def register(name: str) -> tuple[int, int]:

@@ -96,10 +96,6 @@ class EmulatorProcess:
         """Plug only the motors of these joints (0..2) into the bus (the others are unplugged)."""
         self._call("connect", list(joints))
 
-    def set_register(self, dxl_id: int, name: str, value: int) -> None:
-        """Backdoor write (no access checks), e.g. to prepare a motor's state."""
-        self._call("set", dxl_id, name, value)
-
     def set_joints(self, q: ArrayLike) -> None:
         """Place the plant at joint positions q (3,) [rad, rad, m], at rest."""
         self._call("set_joints", list(np.asarray(q, dtype=float).reshape(3)))
@@ -115,10 +111,6 @@ class EmulatorProcess:
     def clear_faults(self) -> None:
         """Disarm every pending fault."""
         self._call("clear_faults")
-
-    def set_model_timing(self, on: bool) -> None:
-        """Switch serial transfer-time modelling on or off."""
-        self._call("model_timing", on)
 
     def stats(self) -> dict[str, Any]:
         """Bus counters and per-motor facts (torque, max |Goal Velocity| seen, rejected writes)."""
@@ -150,11 +142,6 @@ class EmulatorProcess:
                 self._proc.kill()
                 self._proc.wait(5.0)
         self._conn.close()
-
-    @property
-    def pid(self) -> int:
-        """Process id of the emulator."""
-        return self._proc.pid
 
     def __enter__(self) -> EmulatorProcess:
         return self
