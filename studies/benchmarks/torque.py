@@ -447,7 +447,7 @@ def _spread(d: dict[str, float], scale: float = 1.0) -> str:
 
 SUITE_COLUMNS: list[Column] = [
     ("config", "config"), ("gravity", "gravity"), ("cases", "cases"), ("converged", "converged"),
-    ("rate", "rate", ".0%"), ("iterations med / p90 / max", "iterations", _spread),
+    ("rate", "rate", lambda v: f"{100 * v:.0f} %"), ("iterations med / p90 / max", "iterations", _spread),
     ("QP solves med / max", "qp_solves", lambda d: f"{d['median']:.0f} / {d['max']:.0f}"),
     ("time (ms) med / p90 / max", "time_s", lambda d: _spread(d, 1e3)),
 ]  # fmt: skip
@@ -467,7 +467,7 @@ ROW_COLUMNS: list[Column] = [
     ("benchmark", "name"), ("value", "value", ".4g"), ("unit", "unit"), ("target", "target"), ("ok", "ok"),
 ]  # fmt: skip
 
-INTRO = f"""Seeded suite (seed 6): random start/goal pairs holdable with {HOLD_MARGIN:.0%} of the
+INTRO = f"""Seeded suite (seed 6): random start/goal pairs holdable with {100 * HOLD_MARGIN:.0f} % of the
 XL430 torques, `lagrangian` model, <= {MAX_ITERATIONS} SCP iterations (linearizations) from the
 inverse-dynamics guess (a gravity-hold restart only gets what an early failure left). Converged = status
 `converged` and open-loop re-simulation of the inputs within {RESIM_TOL * 100:g} cm of the planned end

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -143,9 +144,13 @@ def preset_rows(episodes: dict[str, list[dict[str, Any]]]) -> list[dict[str, Any
     return out
 
 
+def _safe_share(r: Mapping[str, Any]) -> str:
+    return f"{r['safe_successes']} ({100 * r['safe_successes'] / r['episodes']:.0f} %)"
+
+
 PRESET_COLUMNS: list[Column] = [
     ("gravity", "gravity"), ("episodes", "episodes"),
-    ("at goal within limits", lambda r: f"{r['safe_successes']} ({r['safe_successes'] / r['episodes']:.0%})"),
+    ("at goal within limits", _safe_share),
     ("steps to goal med / max", lambda r: f"{r['steps_median']:.0f} / {r['steps_max']:.0f}"),
     ("final error max (mm)", "final_error_max", lambda v: f"{1e3 * v:.1f}"),
     ("torque excess", "torque_excess", ".3g"), ("speed excess", "speed_excess", ".3g"),
