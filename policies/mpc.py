@@ -25,6 +25,17 @@ at the next stage is q̇ + u dt, so the applied input never asks a joint for mor
 (a noisy reading: the joint cannot be there) is projected into the range first, a velocity into the
 stop dropped (``info["projected"]``).
 
+Robust by default on the ``accel`` model (``from_env``, ``estimator=None``): the MPC plans from the
+estimate of :mod:`policies.estimation` instead of the raw measurement. A Kalman filter bank (accel model
++ an input disturbance w per joint, one filter per candidate actuation delay of :data:`ROBUST_DELAYS`
+periods, MMAE) filters the measured q, qd; the MPC plans from the most probable filter's state
+propagated over that delay (Smith predictor) and subtracts the estimated w from its command (offset-free:
+friction, an inner loop's offset, a mass error); joint speed caps are identified online; the planner's
+joint-speed limits are backed off by :data:`ROBUST_SPEED_MARGIN` and each command's speed demand
+|q̇_hat + u dt| is clipped there (the estimate's error stays inside the true limit). ``estimator=False``
+is the bare loop on the measured state (no filter, no back-off: e.g. a study of what the estimator buys,
+or the paper's reference). Torque models run the bare loop (the filter models the accel plant).
+
 If a subproblem fails (infeasible or a solver error), the policy falls back: first to the shifted
 previous plan (while it has inputs left), then to braking, u = -K_b qd (accel) or G(q) - K_b qd scaled
 by the mass matrix (torque models), clipped to the limits. ``last_info`` (and ``infos[i]`` per
@@ -39,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from policies.base import BasePolicy, FloatArray, env_config
+from policies.estimation import EstimatingPolicy
 from policies.scp import ScpConfig, SCPPlanner, ScpResult
 from policies.scp.planner import project_state
 from reachboom_gym.config import split_observation
@@ -69,6 +81,28 @@ USABLE: tuple[str, ...] = ("converged", "goal_not_reached", "max_iterations")
 #: Relative back-off of the joint-speed limits in the torque-model MPC's planner: the coarser RK4 model
 #: lets the 12-substep plant overshoot a planned limit speed by up to 8e-4 relative.
 TORQUE_MPC_SPEED_MARGIN = 0.01
+
+
+#: Candidate actuation delays (control periods) of the default estimator's filter bank
+#: (policies.estimation.DelayBank): none, the hardware bus's one period, and up to a slow relayed link's
+#: 0.3 s (the robustness study's envelope). Measured on reset seeds 0-9: candidates 0-8 would also cover
+#: the stress grid's 0.5 and 0.8 s (10/10 each, against 0-1/10 with 0-3), but friction 0.5 then falls
+#: from 10/10 to 7/10 (a joint held by stiction reads as a long delay), so the bank stays at the
+#: envelope's delays.
+ROBUST_DELAYS: tuple[int, ...] = (0, 1, 2, 3)
+#: Relative back-off of the joint-speed limits behind the estimator: the MPC plans to (1 - margin) qd_max
+#: and each command's speed demand |q̇_hat + u dt| is kept there, so the estimate's error on a perturbed
+#: plant (noise, hysteresis, friction compensation) stays within the true limit; (theta1, theta2, d3).
+#: Measured on envelope cells (reset seeds 0-9, Mars): at 0.1 sensor noise 0.003 (30 steps beyond a
+#: speed limit), hysteresis 0.5 and 1.0 (9, 19) violate and friction 0.5 reaches 8/10; at 0.2 those are
+#: clean and 10/10 but hysteresis 1.0 (19 of 20 suite episodes, one step each at 1.014 qd_max). The boom
+#: takes 0.3: under the prototype's hysteresis (level 1) the tip moves at g = 0.785-1.052 times the
+#: deployer's speed along the stroke (the band's envelope slopes, ``HysteresisBackend.envelopes``), so
+#: a tip planned at 0.8 qd_max asks the deployer for 0.8 / 0.785 > 1 in the first eighth of the stroke:
+#: the motor saturates unseen, and where g jumps to 1.014 the tip leaves its limit. The deployer stays
+#: unsaturated with (1 - margin) <= 0.785 and within the limit across a knot's jump (1.29x) with
+#: (1 - margin) <= 0.775: 0.3 clears both with room for the estimate's error (hysteresis 1: 20/20 clean).
+ROBUST_SPEED_MARGIN: tuple[float, float, float] = (0.2, 0.2, 0.3)
 
 
 @dataclass
@@ -146,6 +180,9 @@ class MPCPolicy(BasePolicy):
         self._mem: dict[int, _Memory] = {}
         self.last_info: dict[str, Any] = {}
         self.last_result: ScpResult | None = None
+        #: the state estimator in front of the loop (None: the bare loop on the measured state); set
+        #: by :meth:`from_env` or :meth:`with_estimator`
+        self.estimator: EstimatingPolicy | None = None
 
     @classmethod
     def from_env(
@@ -158,8 +195,9 @@ class MPCPolicy(BasePolicy):
         arrival: str | None = None,
         min_arrival_steps: int = 1,
         cold_weights: tuple[float, ...] | None = None,
-        speed_margin: float | None = None,
+        speed_margin: float | tuple[float, float, float] | None = None,
         preset: str = "safe",
+        estimator: bool | None = None,
         **overrides: Any,
     ) -> MPCPolicy:
         """MPC with a planner from the env's config; horizon N = round(horizon_s / dt) unless ``N`` given.
@@ -169,13 +207,21 @@ class MPCPolicy(BasePolicy):
             horizon_s: horizon in seconds (default the paper's 10 s).
             iterations_per_step, cold_iterations, brake_gain, arrival, min_arrival_steps,
                 cold_weights: as in the constructor.
-            speed_margin: relative back-off of the planner's joint-speed limits, in [0, 1) (it plans to
+            speed_margin: relative back-off of the planner's joint-speed limits, in [0, 1), one for
+                all joints or (3,) per joint (it plans to
                 (1 - speed_margin) qd_max; they bind with ``speed_limits``, on unless ``preset="paper"``);
-                None: :data:`TORQUE_MPC_SPEED_MARGIN` for torque models, 0 for ``accel``. Ignored when
+                None: :data:`TORQUE_MPC_SPEED_MARGIN` for torque models, :data:`ROBUST_SPEED_MARGIN`
+                for ``accel`` behind the estimator, 0 for the bare ``accel`` loop. Ignored when
                 ``params`` is given.
             preset: the planner's settings preset (``safe`` or ``paper``, see
                 :data:`policies.scp.config.PRESETS`).
+            estimator: plan from the state estimate (the module docstring; the speed-demand clip at
+                (1 - speed_margin) qd_max when the preset has speed limits); False: the bare loop on the
+                measured state; None: on for ``accel``, off for torque models (True there raises).
             **overrides: :class:`ScpConfig` fields.
+
+        Raises:
+            ValueError: a bad argument (named), or ``estimator=True`` on a torque model.
         """
         cfg = env_config(env)
         if not (np.isfinite(horizon_s) and horizon_s > 0):
@@ -187,16 +233,43 @@ class MPCPolicy(BasePolicy):
             overrides.setdefault("substeps", max(1, int(np.ceil(cfg.dt / TORQUE_MPC_SUBSTEP_S - 1e-9))))
             if overrides.get("solver", "piqp") == "piqp":
                 overrides.setdefault("solver_eps", TORQUE_MPC_QP_EPS)
+        if estimator not in (None, True, False):
+            raise ValueError(f"estimator must be True, False or None, got {estimator!r}")
+        if estimator and cfg.dynamics in TORQUE_MODELS:
+            raise ValueError(
+                f"estimator=True models the accel plant; env dynamics is {cfg.dynamics!r} (use None or False)"
+            )
+        estimate = cfg.dynamics == "accel" and estimator is not False
         if speed_margin is None:
-            speed_margin = TORQUE_MPC_SPEED_MARGIN if cfg.dynamics in TORQUE_MODELS else 0.0
-        if not (0.0 <= speed_margin < 1.0):
-            raise ValueError(f"speed_margin must be in [0, 1), got {speed_margin!r}")
-        if speed_margin > 0.0:
-            qd_max = (1.0 - speed_margin) * np.asarray(cfg.params.qd_max)
+            if cfg.dynamics in TORQUE_MODELS:
+                speed_margin = TORQUE_MPC_SPEED_MARGIN
+            else:
+                speed_margin = ROBUST_SPEED_MARGIN if estimate else 0.0
+        margin = np.broadcast_to(np.asarray(speed_margin, dtype=float), (3,))
+        if not np.all((margin >= 0.0) & (margin < 1.0)):
+            raise ValueError(f"speed_margin must be a number or 3 numbers in [0, 1), got {speed_margin!r}")
+        if np.any(margin > 0.0):
+            qd_max = (1.0 - margin) * np.asarray(cfg.params.qd_max)
             overrides.setdefault("params", cfg.params.replace(qd_max=tuple(qd_max)))
         planner = SCPPlanner(ScpConfig.from_env_config(cfg, preset, **overrides))
-        return cls(planner, iterations_per_step, cold_iterations, brake_gain, arrival, min_arrival_steps,
-                   cold_weights)  # fmt: skip
+        pol = cls(planner, iterations_per_step, cold_iterations, brake_gain, arrival, min_arrival_steps,
+                  cold_weights)  # fmt: skip
+        if estimate:
+            demand = None
+            if planner.config.speed_limits:
+                demand = np.asarray(planner.config.params.qd_max, dtype=float)
+            pol.with_estimator(env, speed_demand_max=demand)
+        return pol
+
+    def with_estimator(self, env: Any, **kwargs: Any) -> MPCPolicy:
+        """Put the default estimator in front of this loop (in place; returns self): the filter bank of
+        :meth:`policies.estimation.EstimatingPolicy.from_env` for ``env`` with the candidate delays
+        :data:`ROBUST_DELAYS` and speed-cap identification; ``kwargs`` override its arguments (e.g.
+        ``speed_demand_max``, (3,) rad/s, rad/s, m/s). Raises ValueError on a torque-model env."""
+        kwargs.setdefault("delays", ROBUST_DELAYS)
+        kwargs.setdefault("identify_rate_caps", True)
+        self.estimator = EstimatingPolicy.from_env(env, _BareLoop(self), **kwargs)
+        return self
 
     @property
     def infos(self) -> dict[int, dict[str, Any]]:
@@ -316,6 +389,14 @@ class MPCPolicy(BasePolicy):
         return replace(res, status="failed", message=note)
 
     def _predict(self, obs: FloatArray) -> FloatArray:
+        if self.estimator is None:
+            return self._predict_measured(obs)
+        u, _ = self.estimator.predict(obs)
+        self.last_info = self.estimator.last_info
+        return np.asarray(u, dtype=float).reshape(obs.shape[0], 3)
+
+    def _predict_measured(self, obs: FloatArray) -> FloatArray:
+        """The bare loop's inputs (B, 3) for observations (B, 15), planning from their q, qd."""
         o = split_observation(obs)
         out = np.zeros((obs.shape[0], 3))
         for i in range(obs.shape[0]):
@@ -326,7 +407,34 @@ class MPCPolicy(BasePolicy):
 
     def _reset_index(self, index: int) -> None:
         self._mem.pop(index, None)
+        if self.estimator is not None:
+            self.estimator._reset_index(index)
 
     def _reset_all(self) -> None:
         self._mem.clear()
         self.last_info = {}
+        if self.estimator is not None:
+            self.estimator.reset()  # also resets the bare loop through _BareLoop
+
+
+class _BareLoop(BasePolicy):
+    """The bare loop of an :class:`MPCPolicy` as the estimator's inner policy (planning from the
+    observations it is handed, the estimate)."""
+
+    def __init__(self, mpc: MPCPolicy) -> None:
+        super().__init__(mpc.u_max, clip=True)
+        self.mpc = mpc
+
+    @property
+    def last_info(self) -> dict[str, Any]:
+        """The loop's info of the latest step."""
+        return self.mpc.last_info
+
+    def _predict(self, obs: FloatArray) -> FloatArray:
+        return self.mpc._predict_measured(obs)
+
+    def _reset_index(self, index: int) -> None:
+        self.mpc._mem.pop(index, None)
+
+    def _reset_all(self) -> None:
+        self.mpc._mem.clear()

@@ -147,7 +147,9 @@ class HysteresisBackend(BackendDecorator):
 
     The inner ``accel`` backend integrates the *motor* length m; this backend reports the true boom
     length d (the play operator) and its rate, and puts the motor's in ``info`` (``motor_d3``, m, and
-    ``motor_d3_rate``, m/s). At reset the motor is placed so that d = x0's d3 sits mid-band.
+    ``motor_d3_rate``, m/s). At reset the motor is placed so that d = x0's d3 sits mid-band, the motor
+    kept within d_range (where that is impossible, e.g. x0 at d_min when the band's centre lies above the
+    motor length, the tip starts on the band's nearest envelope instead of at x0's d3).
 
     Args:
         inner: an ``accel`` backend.
@@ -206,6 +208,12 @@ class HysteresisBackend(BackendDecorator):
         lo, hi = self.d_range
         for _ in range(3):  # m + level * c(s(m)) = d, by fixed-point iteration (|level dc/dm| << 1)
             m = d - self.level * self.fit.band((m - lo) / (hi - lo))[0]
+        # the motor cannot start beyond its own stops (at d_min the band's centre is 1.3 cm above the
+        # motor length at level 1: the motor would sit 1.3 cm past its stop, reported as a contact on a
+        # clipping plant); the tip then starts on the band's nearest envelope
+        m = min(max(m, lo), hi)
+        lower, upper, _, _ = self.envelopes(m)
+        d = min(max(d, lower), upper)
         motor = x0.copy()
         motor[2] = m
         self._motor = np.asarray(self.inner.reset(motor), dtype=float)
