@@ -44,7 +44,11 @@ filter above):
   no-load speed: 85 %).
 >>> import gymnasium as gym, reachboom_gym                                        # doctest: +SKIP
 >>> from policies.registry import make_policy
->>> policy = make_policy("mpc_robust", gym.make("ReachBoom-v0"))   # MPC + filter bank + offset-free
+>>> policy = make_policy("mpc", gym.make("ReachBoom-v0"))   # MPC + filter bank + offset-free (default)
+
+The default SCP-MPC (:meth:`policies.mpc.MPCPolicy.from_env` on the accel model, registry ``mpc``) runs
+this wrapper in front of its loop (``MPCPolicy.estimator``); ``mpc_robust`` below names that estimator
+configuration (delays 0-3, cap identification, speed back-off) before it became the default.
 """
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--env", default="ReachBoom-v0")
     ap.add_argument("--env-kwargs", default="{}", help="JSON dict of gym.make keyword arguments")
-    ap.add_argument("--policies", default="pd,pd_saturated,scp,scp_paper,mpc,mpc_paper,mpc_robust")
+    ap.add_argument("--policies", default="pd,pd_saturated,scp,scp_paper,mpc,mpc_bare,mpc_paper")
     ap.add_argument("--episodes", type=int, default=20, help="seeded random goals (env's goal region)")
     ap.add_argument("--seed", type=int, default=0, help="first reset seed of the suite")
     ap.add_argument("--paper-task", action="store_true", help="evaluate the paper's reach task only")

@@ -6,7 +6,7 @@ Usage::
     python scripts/robustness.py --ray-address local              # the same on a private Ray instance
     python scripts/robustness.py --ray-address HOST:PORT          # ... or on a cluster
     python scripts/robustness.py --policies mpc,pd --perturbations delay,push --goals 5 --out-dir out/r
-    python scripts/robustness.py --policies mpc_robust --perturbations none \
+    python scripts/robustness.py --policies mpc --perturbations none \
         --perturb delay=2,sensor_noise=0.003,param_mismatch=0.3 --perturb friction=0.25,push=0.012
 
 Finished cells are appended to ``--cells`` (default ``<out-dir>/robustness_cells.jsonl``) as they

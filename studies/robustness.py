@@ -57,7 +57,7 @@ from studies.sweep import run_sweep
 STUDY_POLICIES = (
     "scp",
     "mpc",
-    "mpc_robust",
+    "mpc_bare",
     "mpc_paper",
     "pd",
     "pd_saturated",
@@ -79,22 +79,24 @@ DEFAULT_POLICIES = study_policies()
 #: What each SCP-MPC variant of the study is, for the report (the variants are registered in
 #: :mod:`policies.registry`; the estimator is :mod:`policies.estimation`).
 MPC_NOTES: dict[str, str] = {
-    "mpc": "the default SCP-MPC (real-time iteration, 10 s receding horizon) on the measured state, planning "
-    "within the joint-speed limits and ranges as well as the actuator limits",
-    "mpc_robust": "the default SCP-MPC planning to 0.8 of the joint-speed limits "
-    "(`policies.registry.ROBUST_SPEED_MARGIN`), behind the filter bank of `policies.estimation.DelayBank`: "
-    "one Kalman filter (accel model + input disturbance w per joint, q'' = u + w) per candidate actuation "
-    "delay of 0-3 periods, weighted by innovation likelihood (MMAE); the MPC plans from the most probable "
-    "filter's state propagated over that delay with the commands already sent (Smith predictor), the "
-    "estimated w is subtracted from its command (offset-free), a joint whose measured rate stays flat while "
-    "the model expects it to accelerate is identified as speed-capped, and each command's requested speed "
-    "|qd_hat + u dt| is clipped to 0.8 of the limit. Delay and caps are identified online from observations "
-    "and its own commands, never read from the env",
-    "mpc_paper": "the paper's problem (no joint-speed limits, `ScpConfig.paper`) run as SCP-MPC: the unsafe "
-    "reference that shows what the limits cost in time to goal",
+    "mpc": "the default SCP-MPC (real-time iteration, 10 s receding horizon, "
+    "`policies.mpc.MPCPolicy.from_env`), planning within the joint-speed limits, backed off to 0.8 "
+    "(gimbals) and 0.7 (boom) of them (`policies.mpc.ROBUST_SPEED_MARGIN`), the ranges and the actuator "
+    "limits, from the estimate of the filter bank of `policies.estimation.DelayBank`: one Kalman filter "
+    "(accel model + input disturbance w per joint, q'' = u + w) per candidate actuation delay of 0-3 "
+    "periods, weighted by innovation likelihood (MMAE); the MPC plans from the most probable filter's "
+    "state propagated over that delay with the commands already sent (Smith predictor), the estimated w "
+    "is subtracted from its command (offset-free), a joint whose measured rate stays flat while the model "
+    "expects it to accelerate is identified as speed-capped, and each command's requested speed "
+    "|qd_hat + u dt| is clipped to the backed-off limit. Delay and caps are identified online from "
+    "observations and its own commands, never read from the env",
+    "mpc_bare": "the same SCP-MPC on the measured state (`MPCPolicy.from_env(env, estimator=False)`: no "
+    "filter, no back-off): what the estimator buys",
+    "mpc_paper": "the paper's problem (no joint-speed limits, `ScpConfig.paper`) run as SCP-MPC on the "
+    "measured state: the unsafe reference that shows what the limits cost in time to goal",
 }
-#: The policies run on the breaking-point (stress) grid: the study's SCP-MPC variants.
-DEFAULT_STRESS_POLICIES = tuple(p for p in DEFAULT_POLICIES if p in ("mpc", "mpc_robust"))
+#: The policies run on the breaking-point (stress) grid: the default SCP-MPC.
+DEFAULT_STRESS_POLICIES = tuple(p for p in DEFAULT_POLICIES if p in ("mpc",))
 #: The env of the study (the accel model; gravity only matters to the torque-plant perturbations, and
 #: ReachBot is a Mars-cave robot: on Earth the XL430s cannot hold much of the goal region).
 DEFAULT_ENV_KWARGS: dict[str, Any] = {"gravity": "mars"}
@@ -944,6 +946,11 @@ def target_rows(study: StudyResult) -> list[dict[str, Any]]:
                 "envelope": f"{sum(meets_target(r) for r in env)} / {len(env)}",
                 "winnable": f"{sum(meets_target(r, winnable_only=True) for r in env)} / {len(env)}",
                 "combined": f"{sum(meets_target(r) for r in comb)} / {len(comb)}" if comb else None,
+                "combined_winnable": (
+                    f"{sum(meets_target(r, winnable_only=True) for r in comb)} / {len(comb)}"
+                    if comb
+                    else None
+                ),
                 "below": ", ".join(below[:BELOW_SHOWN]) + more or None,
             }
         )
@@ -995,6 +1002,7 @@ TARGET_COLUMNS: list[Column] = [
     ("envelope cells meeting it", "envelope"),
     ("... on the winnable episodes", "winnable"),
     ("combined cells meeting it", "combined"),
+    ("combined, on the winnable episodes", "combined_winnable"),
     ("cells below (success, episodes with a violation)", "below"),
 ]
 SAFETY_COLUMNS: list[Column] = [

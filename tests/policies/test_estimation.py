@@ -169,7 +169,7 @@ def test_wrapper_never_exceeds_the_limits_and_reports_its_estimate() -> None:
 
 def test_wrapper_resets_its_filter_and_the_inner_policy() -> None:
     env = gym.make("ReachBoom-v0", gravity="mars")
-    inner = MPCPolicy.from_env(env)
+    inner = MPCPolicy.from_env(env, estimator=False)
     pol = EstimatingPolicy.from_env(env, inner)
     obs, _ = env.reset(seed=0)
     for _ in range(5):
@@ -207,17 +207,17 @@ def test_estimate_is_projected_into_the_joint_range() -> None:
     assert z[pol.iq[2]] == pytest.approx(d_min) and z[pol.iqd[2]] == 0.0
 
 
-def test_mpc_robust_keeps_the_true_speeds_and_demands_within_the_backed_off_limits() -> None:
-    """mpc_robust plans to (1 - ROBUST_SPEED_MARGIN) qd_max and clips each speed demand there: on a
+def test_default_mpc_keeps_the_true_speeds_and_demands_within_the_backed_off_limits() -> None:
+    """The default mpc plans to (1 - ROBUST_SPEED_MARGIN) qd_max and clips each speed demand there: on a
     delayed plant the true speeds and what the commands ask stay within the limits; the paper's MPC
     does not."""
-    from policies.registry import ROBUST_SPEED_MARGIN
+    from policies.mpc import ROBUST_SPEED_MARGIN
     from reachboom_gym.perturbations import make_env
 
     env = make_env("delay", 2, gravity="mars")  # a perturbed plant: the tracking error is not zero
     qd_max = np.asarray(env.unwrapped.config.params.qd_max)  # type: ignore[attr-defined]
     peaks = {}
-    for name in ("mpc_robust", "mpc_paper"):
+    for name in ("mpc", "mpc_paper"):
         pol = make_policy(name, env)
         obs, _ = env.reset(seed=2)
         pol.reset()
@@ -231,20 +231,37 @@ def test_mpc_robust_keeps_the_true_speeds_and_demands_within_the_backed_off_limi
                 break
         assert info["is_success"], name
         peaks[name] = peak
-    assert np.all(peaks["mpc_robust"] <= 1.0)
+    assert np.all(peaks["mpc"] <= 1.0)
     assert peaks["mpc_paper"].max() > 1.0  # the unlimited plan deploys the boom beyond its no-load speed
-    robust = make_policy("mpc_robust", env)
-    assert isinstance(robust, EstimatingPolicy) and robust.inner.planner.config.speed_limits
-    planned = np.asarray(robust.inner.planner.config.params.qd_max)
-    np.testing.assert_allclose(planned, (1.0 - ROBUST_SPEED_MARGIN) * qd_max, rtol=1e-15)
+    robust = make_policy("mpc", env)
+    assert isinstance(robust, MPCPolicy) and robust.planner.config.speed_limits
+    assert isinstance(robust.estimator, EstimatingPolicy)
+    planned = np.asarray(robust.planner.config.params.qd_max)
+    np.testing.assert_allclose(planned, (1.0 - np.asarray(ROBUST_SPEED_MARGIN)) * qd_max, rtol=1e-15)
+    np.testing.assert_allclose(robust.estimator.speed_demand_max, planned, rtol=1e-15)
     with pytest.raises(ValueError, match="speed_margin"):
         MPCPolicy.from_env(env, speed_margin=1.0)
+    with pytest.raises(ValueError, match="speed_margin"):
+        MPCPolicy.from_env(env, speed_margin=(0.1, 0.2, -0.1))
 
 
 def test_registry_entries_and_bad_wrapper_inputs() -> None:
     env = gym.make("ReachBoom-v0", gravity="mars")
-    robust = make_policy("mpc_robust", env)
-    assert isinstance(robust, EstimatingPolicy) and isinstance(robust.inner, MPCPolicy)
+    robust = make_policy("mpc", env)
+    assert isinstance(robust, MPCPolicy) and isinstance(robust.estimator, EstimatingPolicy)
+    bare = make_policy("mpc_bare", env)
+    assert bare.estimator is None and not np.any(
+        np.asarray(bare.planner.config.params.qd_max)
+        != np.asarray(
+            env.unwrapped.config.params.qd_max  # type: ignore[attr-defined]
+        )
+    )
+    torque = gym.make("ReachBoomTorque-v0")
+    assert MPCPolicy.from_env(torque, horizon_s=2.0).estimator is None  # the filter models accel
+    with pytest.raises(ValueError, match="estimator"):
+        MPCPolicy.from_env(torque, horizon_s=2.0, estimator=True)
+    with pytest.raises(ValueError, match="estimator"):
+        MPCPolicy.from_env(env, estimator="yes")
     with pytest.raises(ValueError, match="accel"):
         EstimatingPolicy.from_env(gym.make("ReachBoomTorque-v0"), PDPolicy.from_env(env))
     with pytest.raises(ValueError, match="predict"):
@@ -323,13 +340,14 @@ def _episode(env: gym.Env, policy: Any, seed: int) -> tuple[bool, list[dict[str,
     return bool(info["is_success"]), infos
 
 
-def test_mpc_robust_plans_through_a_3_period_delay_where_the_undelayed_filter_fails() -> None:
+def test_default_mpc_plans_through_a_3_period_delay_where_the_undelayed_filter_fails() -> None:
     from reachboom_gym.perturbations import make_env
 
     env = make_env("delay", 3, gravity="mars")
-    old = EstimatingPolicy.from_env(env, MPCPolicy.from_env(env))  # the filter without the delay bank
+    bare = MPCPolicy.from_env(env, estimator=False)
+    old = EstimatingPolicy.from_env(env, bare)  # the filter without the delay bank
     ok_old, _ = _episode(env, old, seed=0)
-    ok_new, infos = _episode(env, make_policy("mpc_robust", env), seed=0)
+    ok_new, infos = _episode(env, make_policy("mpc", env), seed=0)
     assert not ok_old and ok_new
     assert infos[-1]["delay_hat"] == 3
 
@@ -342,7 +360,7 @@ def test_no_disturbance_wind_up_against_the_deployers_speed_cap() -> None:
 
     def robust(identify: bool) -> EstimatingPolicy:
         return EstimatingPolicy.from_env(
-            env, MPCPolicy.from_env(env), delays=(0, 1, 2, 3), identify_rate_caps=identify
+            env, MPCPolicy.from_env(env, estimator=False), delays=(0, 1, 2, 3), identify_rate_caps=identify
         )
 
     ok_old, old = _episode(env, robust(False), seed=2)
@@ -367,7 +385,7 @@ def test_no_speed_cap_is_identified_where_there_is_none(name: str, level: float,
     from reachboom_gym.perturbations import make_env
 
     env = make_env(name, level, gravity="mars")
-    ok, infos = _episode(env, make_policy("mpc_robust", env), seed=seed)
+    ok, infos = _episode(env, make_policy("mpc", env), seed=seed)
     assert ok and all(np.all(np.isinf(i["rate_cap"])) for i in infos)
 
 

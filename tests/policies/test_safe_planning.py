@@ -123,13 +123,15 @@ def test_harness_counts_speed_demand_on_the_true_state() -> None:
     assert count_violations(torque, x, fast) == 0  # a torque is not a speed demand
 
 
-def test_registry_keeps_one_safe_and_one_robust_mpc() -> None:
+def test_registry_keeps_one_default_mpc_the_safe_and_robust_one() -> None:
     names = set(policy_names())
-    assert {"mpc", "mpc_robust", "scp", "scp_paper", "mpc_paper", "pd", "pd_saturated"} <= names
-    gone = {"mpc_speed_limited", "mpc_offset_free", "mpc_kf", "mpc_robust_speed_limited"}
+    assert {"mpc", "mpc_bare", "scp", "scp_paper", "mpc_paper", "pd", "pd_saturated"} <= names
+    gone = {"mpc_speed_limited", "mpc_offset_free", "mpc_kf", "mpc_robust_speed_limited", "mpc_robust"}
     assert not names & gone
     env = gym.make("ReachBoom-v0")
-    robust = make_policy("mpc_robust", env)
+    robust = make_policy("mpc", env)
     qd_max = np.asarray(env.unwrapped.config.params.qd_max)
-    np.testing.assert_allclose(robust.inner.planner.config.params.qd_max, 0.8 * qd_max)
-    np.testing.assert_allclose(robust.speed_demand_max, 0.8 * qd_max)
+    backed_off = np.array([0.8, 0.8, 0.7]) * qd_max
+    np.testing.assert_allclose(robust.planner.config.params.qd_max, backed_off)
+    np.testing.assert_allclose(robust.estimator.speed_demand_max, backed_off)
+    assert make_policy("mpc_paper", env).estimator is None

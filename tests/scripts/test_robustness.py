@@ -113,7 +113,7 @@ def test_interrupted_runs_resume_without_redoing_cells(tmp_path: Path) -> None:
 def test_script_runs_the_stress_grid_for_the_mpc_policies(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     argv = [
         "--policies",
-        "mpc_robust,pd_saturated",
+        "mpc,pd_saturated",
         "--perturbations",
         "push",
         "--no-combined",
@@ -131,15 +131,15 @@ def test_script_runs_the_stress_grid_for_the_mpc_policies(tmp_path: Path, capsys
     ]
     assert script.main(argv) == 0
     out = capsys.readouterr().out
-    assert "11 cells" in out  # 2 policies x (nominal + 3 envelope levels) + mpc_robust x 3 stress levels
+    assert "11 cells" in out  # 2 policies x (nominal + 3 envelope levels) + mpc x 3 stress levels
     data = json.loads((tmp_path / "robustness.json").read_text())
     stress = [c for c in data["cells"] if c["grid"] == "stress"]
-    assert {c["policy"] for c in stress} == {"mpc_robust"}
+    assert {c["policy"] for c in stress} == {"mpc"}
     assert {c["level"] for c in stress} == {0.03, 0.1, 0.3}
-    assert data["config"]["stress_policies"] == ["mpc_robust"]
+    assert data["config"]["stress_policies"] == ["mpc"]
     assert (tmp_path / "fig" / "robustness_breaking_points.png").exists()
     summary = (tmp_path / "robustness_summary.md").read_text()
-    assert "### Target: SCP-MPC" in summary and "| mpc_robust |" in summary and "robustness.md" in summary
+    assert "### Target: SCP-MPC" in summary and "| mpc |" in summary and "robustness.md" in summary
     assert script.main(argv + ["--no-stress", "--cells", str(tmp_path / "other.jsonl")]) == 0
     assert "8 cells" in capsys.readouterr().out
 

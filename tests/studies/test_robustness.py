@@ -55,14 +55,15 @@ def test_default_grid_is_big_enough() -> None:
     assert len(comb) == combined and all("level" not in c for c in comb)
     assert {c["perturbation"] for c in comb} == {combination_label(c) for c in DEFAULT_COMBINED}
     # the policy set: open-loop SCP, SCP-MPC, PD raw and saturated, and the learned policies
-    assert {"scp", "mpc", "mpc_robust", "pd", "pd_saturated", "learned:distilled_mpc", "learned:ppo"} <= set(
+    assert {"scp", "mpc", "mpc_bare", "pd", "pd_saturated", "learned:distilled_mpc", "learned:ppo"} <= set(
         DEFAULT_POLICIES
     )
     assert set(cfg.stress_policies or ()) <= set(cfg.policies)
     assert cfg.stress_policies == DEFAULT_STRESS_POLICIES
     # a study of other policies runs the stress grid only for its own SCP-MPC variants
     assert StudyConfig(policies=("pd_saturated",)).stress_policies == ()
-    assert StudyConfig(policies=("pd", "mpc_robust")).stress_policies == ("mpc_robust",)
+    assert StudyConfig(policies=("pd", "mpc")).stress_policies == ("mpc",)
+    assert StudyConfig(policies=("pd", "mpc_bare")).stress_policies == ()
     assert all(c["policy"] == "pd_saturated" for c in StudyConfig(policies=("pd_saturated",)).cells())
 
 
@@ -80,7 +81,7 @@ def test_policy_lists_follow_the_registry(monkeypatch: pytest.MonkeyPatch) -> No
     import policies.registry as registry
 
     assert study_policies() == DEFAULT_POLICIES
-    assert DEFAULT_STRESS_POLICIES == ("mpc", "mpc_robust")
+    assert DEFAULT_STRESS_POLICIES == ("mpc",)
     monkeypatch.delitem(registry._REGISTRY, "mpc_paper")
     assert "mpc_paper" not in study_policies() and "learned:ppo" in study_policies()
 
@@ -242,7 +243,7 @@ def test_a_revised_policy_is_recomputed_not_resumed(tmp_path: Path, monkeypatch:
     again = run_study(cfg, tmp_path / "cells.jsonl", workers=1, progress=False)
     assert again.computed == 2 and len(again.rows) == 4
     # the study's own revised policy carries its version
-    assert registry.policy_version("mpc_robust") == registry.POLICY_VERSIONS["mpc_robust"] >= 2
+    assert registry.policy_version("mpc") == registry.POLICY_VERSIONS["mpc"] >= 3
 
 
 def test_violations_of_every_kind_are_judged_on_the_true_state() -> None:
