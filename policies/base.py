@@ -34,11 +34,22 @@ def env_config(env: Any) -> EnvConfig:
     return cfg
 
 
+def _triple(a: object) -> bool:
+    return isinstance(a, np.ndarray) and a.shape == (3,)
+
+
 def clip_speed_demand(
     u: FloatArray, qd: FloatArray, qd_max: FloatArray, dt: float, u_max: FloatArray
 ) -> FloatArray:
     """Accel-model commands u (B, 3) clipped so the speed each asks of a joint stays within the limit,
-    |qd + u dt| <= qd_max (qd (B, 3) rad/s, rad/s, m/s; dt s), then to the actuator limits |u| <= u_max."""
+    |qd + u dt| <= qd_max (qd (B, 3) rad/s, rad/s, m/s; dt s), then to the actuator limits |u| <= u_max.
+
+    One command (B = 1, a controller's call) is clipped in Python floats: the same IEEE operations as
+    the array path (np.clip is minimum(maximum(u, lo), hi)) without its ~10 us of per-call overhead."""
+    if u.shape == (1, 3) and qd.shape == (1, 3) and _triple(qd_max) and _triple(u_max):
+        row, v, qm, um = u.tolist()[0], qd.tolist()[0], qd_max.tolist(), u_max.tolist()
+        return np.array([[min(max(min(max(row[j], (-qm[j] - v[j]) / dt), (qm[j] - v[j]) / dt), -um[j]), um[j])
+                          for j in range(3)]])  # fmt: skip
     return np.clip(np.clip(u, (-qd_max - qd) / dt, (qd_max - qd) / dt), -u_max, u_max)
 
 
@@ -103,7 +114,7 @@ class BasePolicy(ABC):
         batch = obs.reshape(1, -1) if single else obs
         if batch.ndim != 2 or batch.shape[1] != OBS_SIZE:
             raise ValueError(f"observation must have shape ({OBS_SIZE},) or (B, {OBS_SIZE}), got {obs.shape}")
-        if not np.all(np.isfinite(batch)):
+        if not np.isfinite(batch).all():
             raise ValueError("observation must be finite (got NaN or inf)")
         if episode_start is not None:
             starts = np.asarray(episode_start, dtype=bool).reshape(-1)

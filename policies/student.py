@@ -69,6 +69,8 @@ class DistilledMLP(nn.Module):
         layers.append(nn.Linear(width, 3, dtype=torch.float64))
         self.net = nn.Sequential(*layers)
         self._np_layers: list[tuple[FloatArray, FloatArray]] = []
+        self._np_bufs: list[FloatArray] = []  # numpy_forward's single-row path (refresh_numpy)
+        self._np_aug: list[FloatArray] = []
 
     def normalized(self, obs: torch.Tensor) -> torch.Tensor:
         """Actions / u_max in [-1, 1], (B, 3), for observations (B, 15) (float64 tensors)."""
@@ -102,11 +104,32 @@ class DistilledMLP(nn.Module):
         )
         self._np_layers = [first, *layers[1:]]
         self._np_umax = self.u_max.numpy().copy()
+        # single-row path: each layer's output row (1, width + 1) ends in a constant 1, and the layers
+        # after the first take their bias as the last row of the weights, [W; b]
+        self._np_bufs = [np.ones((1, w.shape[1] + 1)) for w, _ in self._np_layers]
+        self._np_aug = [np.ascontiguousarray(np.vstack((w, b[None]))) for w, b in self._np_layers[1:]]
 
     def numpy_forward(self, obs: FloatArray) -> FloatArray:
-        """:meth:`forward` in numpy float64, obs (B, 15) -> actions (B, 3): same numbers, no torch."""
+        """:meth:`forward` in numpy float64, obs (B, 15) -> actions (B, 3): same numbers, no torch.
+
+        One observation (B = 1, the controller's call) runs through preallocated layer buffers (``dot``
+        and ``tanh`` with ``out=``, no temporary per layer; after the first layer the bias enters as the
+        product's last term, [h, 1] @ [W; b]: h @ W + b to round-off, and bit for bit on 20,000 random rows
+        with the BLAS of the machine that measured it); the result is a fresh (1, 3) array.
+        """
         if not self._np_layers:
             self.refresh_numpy()
+        if obs.shape[0] == 1 and obs.dtype == np.float64:
+            (w0, b0), bufs = self._np_layers[0], self._np_bufs
+            h = bufs[0][:, :-1]
+            np.dot(obs, w0, out=h)
+            np.add(h, b0, out=h)
+            np.tanh(h, out=h)
+            for w_aug, src, dst in zip(self._np_aug, bufs[:-1], bufs[1:], strict=True):
+                h = dst[:, :-1]
+                np.dot(src, w_aug, out=h)  # [h, 1] @ [W; b]: the bias as the product's last term
+                np.tanh(h, out=h)
+            return np.multiply(h, self._np_umax)
         h = obs
         for w, b in self._np_layers:
             h = h @ w

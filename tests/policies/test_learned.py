@@ -61,6 +61,20 @@ def test_numpy_forward_equals_torch_forward(obs: np.ndarray) -> None:
     np.testing.assert_allclose(s.numpy_forward(obs), ref, rtol=1e-12, atol=1e-15)
 
 
+@given(arrays(np.float64, (6, 15), elements=st.floats(-3, 3, allow_nan=False)))
+def test_numpy_forward_single_row_path_equals_batched(obs: np.ndarray) -> None:
+    """One observation runs through preallocated buffers with the bias folded into the product: the
+    same actions as the batched path to round-off, and the buffers do not leak between calls."""
+    s = _student(3)
+    batched = s.numpy_forward(obs)
+    rows = [s.numpy_forward(obs[i : i + 1]) for i in range(obs.shape[0])]
+    assert all(r.shape == (1, 3) for r in rows)
+    np.testing.assert_allclose(np.vstack(rows), batched, rtol=1e-13, atol=1e-15)
+    first = rows[0].copy()
+    s.numpy_forward(obs[1:2])
+    np.testing.assert_array_equal(rows[0], first)
+
+
 def test_student_checkpoint_roundtrip(tmp_path: Path, env: gym.Env) -> None:
     s = _student(2)
     path = save_student(s, tmp_path / "m.pt")
