@@ -5,14 +5,17 @@ position, distance and success, the stage costs, the constraint values, the viol
 flags, the reward and ``terminated``. It is plain arithmetic, so the same code runs on Python floats
 (one env: each argument a float, the fastest way to evaluate ~150 scalar operations) and on numpy rows
 (the vector env: each argument an (N,) array). The few operations that differ between the two (square
-root, trigonometry, "any of these is positive", the end-effector speed only where the goal is near)
-come from an ops object, :data:`FLOAT_OPS` or :data:`ARRAY_OPS`.
+root, trigonometry, the end-effector speed only where the goal is near) come from an ops object,
+:data:`FLOAT_OPS` or :data:`ARRAY_OPS`; so do the stage costs and the constraint values (``limits``), which the array ops
+compute on (3, N) and (9, N) blocks, three or nine joints per numpy call, with the float ops' operations
+in their order (the vector-vs-single tests hold them equal bit for bit).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
+from functools import lru_cache
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -154,17 +157,30 @@ def ee_speed(q2: float, v0: float, v1: float, v2: float, c1: float, s1: float, c
     return math.sqrt(vx * vx + vy * vy + vz * vz)
 
 
+#: :data:`CONSTRAINT_NAMES` as step_terms fills them (each joint's action, range, speed, demand).
+_CONS_ORDER = CONSTRAINT_NAMES
+
+
+@lru_cache(maxsize=16)
+def _blocks(k: TaskConstants, n: int) -> tuple[NDArray[np.float64], ...]:
+    """The task's constants as contiguous (rows, n) blocks for :meth:`ArrayOps.limits` (an operation
+    with a full block is ~3x faster than with a broadcast (rows, 1) column): Q of q and of qd (3, n),
+    R (3, n), the limits [u_max, qd_max, qd_max] (9, n), q_min and q_max (3, n); read-only."""
+    out = []
+    for v in (k.Q[:3], k.Q[3:], k.R, k.u_max + k.qd_max + k.qd_max, k.q_min, k.q_max):
+        col = np.array(v, dtype=float).reshape(-1, 1)
+        block = np.ascontiguousarray(np.broadcast_to(col, (col.shape[0], n)))
+        block.setflags(write=False)
+        out.append(block)
+    return tuple(out)
+
+
 class FloatOps:
     """The operations of :func:`step_terms` on Python floats (one env)."""
 
     sqrt = staticmethod(math.sqrt)
     cos = staticmethod(math.cos)
     sin = staticmethod(math.sin)
-
-    @staticmethod
-    def any_positive(values: Any) -> bool:
-        """Some value > 0."""
-        return max(values) > 0.0
 
     @staticmethod
     def slow_near(
@@ -183,6 +199,47 @@ class FloatOps:
         return near and ee_speed(q2, v0, v1, v2, c1, s1, c2, s2) <= tol
 
     @staticmethod
+    def limits(x: Any, goal: Any, u: Any, d: Any, touching: bool, k: TaskConstants) -> tuple[Any, ...]:
+        """Stage costs, constraint values, out-of-range and violation flags of one env (floats); the
+        formulas of :meth:`ArrayOps.limits`, written out per joint (the fastest form on floats)."""
+        q0, q1, q2, v0, v1, v2 = x
+        g0, g1, g2 = goal[0], goal[1], goal[2]
+        u0, u1, u2 = u
+        d0, d1, d2 = d
+        (l0, l1, l2), (h0, h1, h2), (vm0, vm1, vm2), (um0, um1, um2) = k[0], k[1], k[2], k[3]
+        Q0, Q1, Q2, Q3, Q4, Q5 = k[5]
+        R0, R1, R2 = k[6]
+        e0, e1, e2 = q0 - g0, q1 - g1, q2 - g2
+        cost_state = (
+            Q0 * (e0 * e0) + Q1 * (e1 * e1) + Q2 * (e2 * e2) + Q3 * (v0 * v0) + Q4 * (v1 * v1) + Q5 * (v2 * v2)
+        )
+        cost_input = R0 * (u0 * u0) + R1 * (u1 * u1) + R2 * (u2 * u2)
+        b0, b1, b2, b3, b4, b5 = l0 - q0, l1 - q1, l2 - q2, q0 - h0, q1 - h1, q2 - h2
+        a0, a1, a2 = abs(u0) / um0 - 1.0, abs(u1) / um1 - 1.0, abs(u2) / um2 - 1.0
+        w0, w1, w2 = abs(v0) / vm0 - 1.0, abs(v1) / vm1 - 1.0, abs(v2) / vm2 - 1.0
+        r0, r1, r2 = abs(d0) / vm0 - 1.0, abs(d1) / vm1 - 1.0, abs(d2) / vm2 - 1.0
+        cons = {
+            "action_theta1": a0,
+            "action_theta2": a1,
+            "action_d3": a2,
+            "lower_theta1": b0,
+            "lower_theta2": b1,
+            "lower_d3": b2,
+            "upper_theta1": b3,
+            "upper_theta2": b4,
+            "upper_d3": b5,
+            "speed_theta1": w0,
+            "speed_theta2": w1,
+            "speed_d3": w2,
+            "speed_demand_theta1": r0,
+            "speed_demand_theta2": r1,
+            "speed_demand_d3": r2,
+        }
+        out_of_range = max(b0, b1, b2, b3, b4, b5) > 0.0  # q_min - q > 0 exactly when q < q_min
+        violation = out_of_range or max(a0, a1, a2, w0, w1, w2, r0, r1, r2) > 0.0 or touching
+        return cost_state, cost_input, cons, out_of_range, violation
+
+    @staticmethod
     def scale_where(flag: bool, value: float, factor: float) -> float:
         """``value * factor`` where ``flag``, else ``value``."""
         return value * factor if flag else value
@@ -196,15 +253,6 @@ class ArrayOps:
     sin = staticmethod(np.sin)
 
     @staticmethod
-    def any_positive(values: Any) -> Any:
-        """Per env: some value > 0."""
-        it = iter(values)
-        m = np.maximum(next(it), next(it))
-        for v in it:
-            np.maximum(m, v, out=m)
-        return m > 0.0
-
-    @staticmethod
     def slow_near(
         near: Any, q2: Any, v0: Any, v1: Any, v2: Any, c1: Any, s1: Any, c2: Any, s2: Any, tol: float
     ) -> Any:
@@ -215,6 +263,48 @@ class ArrayOps:
             vx, vy, vz = ee_velocity(q2[i], v0[i], v1[i], v2[i], c1[i], s1[i], c2[i], s2[i])
             out[i] = np.sqrt(vx * vx + vy * vy + vz * vz) <= tol
         return out
+
+    @staticmethod
+    def limits(
+        x: NDArray[np.float64], goal: NDArray[np.float64], u: NDArray[np.float64], d: Any, touching: Any,
+        k: TaskConstants,
+    ) -> tuple[Any, ...]:  # fmt: skip
+        """:meth:`FloatOps.limits` of N envs on blocks: x (6, N), goal (6, N) (q_goal rows first), u and
+        d (3, N). Each joint's numbers come from the same IEEE operations in the same order as on floats
+        (the sums run left to right), three or nine joints per numpy call; the constraint values are the
+        rows of two fresh blocks."""
+        q, v = x[0:3], x[3:6]
+        wq, wv, r_col, lim, lo, hi = _blocks(k, x.shape[1])
+        e = q - goal[0:3]
+        e *= e
+        e *= wq
+        vv = v * v
+        vv *= wv
+        cost_state = e[0] + e[1]
+        cost_state += e[2]
+        cost_state += vv[0]
+        cost_state += vv[1]
+        cost_state += vv[2]
+        uu = u * u
+        uu *= r_col
+        cost_input = uu[0] + uu[1]
+        cost_input += uu[2]
+        b = np.empty((6, x.shape[1]))
+        np.subtract(lo, q, out=b[0:3])
+        np.subtract(q, hi, out=b[3:6])
+        g = np.empty((9, x.shape[1]))  # |u| / u_max, |qd| / qd_max, |demand| / qd_max, each - 1
+        np.abs(u, out=g[0:3])
+        np.abs(v, out=g[3:6])
+        np.abs(d, out=g[6:9])
+        g /= lim
+        g -= 1.0
+        cons = dict(zip(_CONS_ORDER, (g[0], g[1], g[2], b[0], b[1], b[2], b[3], b[4], b[5], g[3], g[4], g[5],
+                                      g[6], g[7], g[8]), strict=True))  # fmt: skip
+        out_of_range = b.max(axis=0) > 0.0
+        violation = g.max(axis=0) > 0.0
+        violation |= out_of_range
+        violation |= touching
+        return cost_state, cost_input, cons, out_of_range, violation
 
     @staticmethod
     def scale_where(flag: Any, value: Any, factor: float) -> Any:
@@ -251,23 +341,9 @@ def step_terms(
         ops: :data:`FLOAT_OPS` or :data:`ARRAY_OPS`.
     """
     q0, q1, q2, v0, v1, v2 = x
-    g0, g1, g2, gx, gy, gz = goal
+    gx, gy, gz = goal[3], goal[4], goal[5]
     u0, u1, u2 = u
-    d0, d1, d2 = qd_demand
-    (
-        (l0, l1, l2),
-        (h0, h1, h2),
-        (vm0, vm1, vm2),
-        (um0, um1, um2),
-        iu,
-        (Q0, Q1, Q2, Q3, Q4, Q5),
-        (R0, R1, R2),
-        kind,
-        oor_factor,
-        ideal,
-        tol,
-        speed_tol,
-    ) = k
+    _, _, _, _, iu, _, _, kind, oor_factor, ideal, tol, speed_tol = k
     # End-effector position: the closed form of reachboom_gym.model.forward_kinematics.
     c1, s1, c2, s2 = ops.cos(q0), ops.sin(q0), ops.cos(q1), ops.sin(q1)
     ca, cb = c1 + 1.0, c1 - 1.0
@@ -277,34 +353,7 @@ def step_terms(
     ex, ey, ez = px - gx, py - gy, pz - gz
     distance = ops.sqrt(ex * ex + ey * ey + ez * ez)
     success = ops.slow_near(distance <= tol, q2, v0, v1, v2, c1, s1, c2, s2, speed_tol)
-    e0, e1, e2 = q0 - g0, q1 - g1, q2 - g2
-    cost_state = (
-        Q0 * (e0 * e0) + Q1 * (e1 * e1) + Q2 * (e2 * e2) + Q3 * (v0 * v0) + Q4 * (v1 * v1) + Q5 * (v2 * v2)
-    )
-    cost_input = R0 * (u0 * u0) + R1 * (u1 * u1) + R2 * (u2 * u2)
-    b0, b1, b2, b3, b4, b5 = l0 - q0, l1 - q1, l2 - q2, q0 - h0, q1 - h1, q2 - h2
-    a0, a1, a2 = abs(u0) / um0 - 1.0, abs(u1) / um1 - 1.0, abs(u2) / um2 - 1.0
-    w0, w1, w2 = abs(v0) / vm0 - 1.0, abs(v1) / vm1 - 1.0, abs(v2) / vm2 - 1.0
-    r0, r1, r2 = abs(d0) / vm0 - 1.0, abs(d1) / vm1 - 1.0, abs(d2) / vm2 - 1.0
-    cons = {
-        "action_theta1": a0,
-        "action_theta2": a1,
-        "action_d3": a2,
-        "lower_theta1": b0,
-        "lower_theta2": b1,
-        "lower_d3": b2,
-        "upper_theta1": b3,
-        "upper_theta2": b4,
-        "upper_d3": b5,
-        "speed_theta1": w0,
-        "speed_theta2": w1,
-        "speed_d3": w2,
-        "speed_demand_theta1": r0,
-        "speed_demand_theta2": r1,
-        "speed_demand_d3": r2,
-    }
-    out_of_range = ops.any_positive((b0, b1, b2, b3, b4, b5))  # q_min - q > 0 exactly when q < q_min
-    violation = out_of_range | ops.any_positive((a0, a1, a2, w0, w1, w2, r0, r1, r2)) | touching
+    cost_state, cost_input, cons, out_of_range, violation = ops.limits(x, goal, u, qd_demand, touching, k)
     if kind == 0:
         reward = -(cost_state + cost_input)
     elif kind == 1:

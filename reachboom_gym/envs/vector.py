@@ -111,7 +111,6 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
         self._sampler = task.GoalSampler(n, c, self.goal_region)
         self._xt = np.zeros((6, n))
         self._goal_t = np.zeros((6, n))  # rows q_goal (3), p_goal (3)
-        self._goal_rows = list(self._goal_t)  # its rows, as step_terms reads them
         self._work = np.zeros((n, OBS_SIZE))  # one row per env, cast to each float32 observation
         self._elapsed = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
@@ -276,7 +275,7 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
         n = self.num_envs
         ct = contact.T  # rows per joint (contiguous for the simulator's contact)
         touching = (ct[0] | ct[1] | ct[2]) != 0
-        t = step_terms(xt, self._goal_rows, app_t, demand, touching, self._k, ARRAY_OPS)
+        t = step_terms(xt, self._goal_t, app_t, demand, touching, self._k, ARRAY_OPS)
         # Observations: the (N, 15) float64 work rows (goal columns kept from reset) cast to float32.
         # Writing columns and casting once is ~4x faster than casting a (15, N) transpose.
         work = self._work
