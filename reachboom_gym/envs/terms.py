@@ -6,9 +6,9 @@ flags, the reward and ``terminated``. It is plain arithmetic, so the same code r
 (one env: each argument a float, the fastest way to evaluate ~150 scalar operations) and on numpy rows
 (the vector env: each argument an (N,) array). The few operations that differ between the two (square
 root, trigonometry, the end-effector speed only where the goal is near) come from an ops object,
-:data:`FLOAT_OPS` or :data:`ARRAY_OPS`; so do the stage costs and the constraint values (``limits``), which the array ops
-compute on (3, N) and (9, N) blocks, three or nine joints per numpy call, with the float ops' operations
-in their order (the vector-vs-single tests hold them equal bit for bit).
+:data:`FLOAT_OPS` or :data:`ARRAY_OPS`; so do the stage costs and the constraint values (``limits``),
+which the array ops compute on (3, N) and (9, N) blocks, three or nine joints per numpy call, with the
+float ops' operations in their order (the vector-vs-single tests hold them equal bit for bit).
 """
 
 from __future__ import annotations
@@ -210,9 +210,8 @@ class FloatOps:
         Q0, Q1, Q2, Q3, Q4, Q5 = k[5]
         R0, R1, R2 = k[6]
         e0, e1, e2 = q0 - g0, q1 - g1, q2 - g2
-        cost_state = (
-            Q0 * (e0 * e0) + Q1 * (e1 * e1) + Q2 * (e2 * e2) + Q3 * (v0 * v0) + Q4 * (v1 * v1) + Q5 * (v2 * v2)
-        )
+        cost_state = Q0 * (e0 * e0) + Q1 * (e1 * e1) + Q2 * (e2 * e2)
+        cost_state = cost_state + Q3 * (v0 * v0) + Q4 * (v1 * v1) + Q5 * (v2 * v2)
         cost_input = R0 * (u0 * u0) + R1 * (u1 * u1) + R2 * (u2 * u2)
         b0, b1, b2, b3, b4, b5 = l0 - q0, l1 - q1, l2 - q2, q0 - h0, q1 - h1, q2 - h2
         a0, a1, a2 = abs(u0) / um0 - 1.0, abs(u1) / um1 - 1.0, abs(u2) / um2 - 1.0
