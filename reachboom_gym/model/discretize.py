@@ -231,8 +231,20 @@ def _linearize_torque(
         ks[..., idx + 3, idx + 6] += inv_m
         return k, ks
 
-    for _ in range(substeps):
-        k1, s1 = stage(x, s)
+    def stage0(xx: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """:func:`stage` at S = [I | 0] (the first): D S = [D | 0], no product (the same numbers)."""
+        qdd, dq, inv_m = _torque_qdd_jac(xx, us, params, model)
+        k = np.empty(batch + (6,))
+        k[..., :3] = xx[..., 3:]
+        k[..., 3:] = qdd
+        ks = np.zeros(batch + (6, 9))
+        ks[..., idx, idx + 3] = 1.0
+        ks[..., 3:, :6] = dq
+        ks[..., idx + 3, idx + 6] = inv_m
+        return k, ks
+
+    for i in range(substeps):
+        k1, s1 = stage0(x) if i == 0 else stage(x, s)
         k2, s2 = stage(x + hh * k1, s + hh * s1)
         k3, s3 = stage(x + hh * k2, s + hh * s2)
         k4, s4 = stage(x + h * k3, s + h * s3)
