@@ -111,7 +111,7 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
         self._sampler = task.GoalSampler(n, c, self.goal_region)
         self._xt = np.zeros((6, n))
         self._goal_t = np.zeros((6, n))  # rows q_goal (3), p_goal (3)
-        self._work = np.zeros((n, OBS_SIZE))  # one row per env, cast to each float32 observation
+        self._goal32 = np.zeros((6, n), dtype=np.float32)  # _goal_t in float32: the observation's rows
         self._elapsed = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
         self._has_reset = False
@@ -191,7 +191,7 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
         """Store goals [q_goal, p_goal] (M, 6) of the envs ``rows``."""
         gt = goals.T
         self._goal_t[:, rows] = gt
-        self._work[rows, 6:12] = goals
+        self._goal32[:, rows] = gt
 
     # ------------------------------------------------------------------------------------------- step
     def step(  # type: ignore[override]
@@ -276,13 +276,15 @@ class ReachBoomVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float64], NDA
         ct = contact.T  # rows per joint (contiguous for the simulator's contact)
         touching = (ct[0] | ct[1] | ct[2]) != 0
         t = step_terms(xt, self._goal_t, app_t, demand, touching, self._k, ARRAY_OPS)
-        # Observations: the (N, 15) float64 work rows (goal columns kept from reset) cast to float32.
-        # Writing columns and casting once is ~4x faster than casting a (15, N) transpose.
-        work = self._work
+        # Observations: float32 rows (15, N) filled row by row (contiguous casts), handed out as their
+        # (N, 15) transpose (Fortran-ordered, as CartPole's native vector env hands out its state.T);
+        # ~3x faster than writing (N, 15) columns
+        rows = np.empty((OBS_SIZE, n), dtype=np.float32)
+        rows[0:6] = xt
+        rows[6:12] = self._goal32
         p = np.array(t.p_ee)  # (3, N)
-        work[:, 0:6] = xt.T
-        work[:, 12:15] = p.T
-        obs = work.astype(np.float32)
+        rows[12:15] = p
+        obs = rows.T
         mask = np.ones(n, dtype=bool)
         cons = t.constraints
         cons.update(dict.fromkeys(self._cons_masks, mask))
