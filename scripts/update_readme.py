@@ -147,10 +147,16 @@ def _learned(results_dir: Path) -> str:
     metrics, comp = data["metrics"], data["comparisons"]
     per = ", ".join(f"{n} {_pct(metrics[n]['success_rate'])}" for n in data["training"])
     fastest = max(data["training"], key=lambda n: comp[n]["compute_speedup_vs_mpc_median"])
+    speed = f"{comp[fastest]['compute_speedup_vs_mpc_median']:.0f}x faster than SCP-MPC per step"
+    bench = results_dir / "benchmark.json"  # the interleaved measurement of scripts/benchmark.py, if any
+    rows = json.loads(bench.read_text())["rows"] if bench.is_file() else []
+    name = f"{fastest}: MPC warm step / {fastest} step"
+    ratio = [r for r in rows if r["suite"] == "learned" and r["name"] == name]
+    if ratio:
+        speed = f"{ratio[0]['value']:.0f}x less compute per step than SCP-MPC's warm step (benchmark.py)"
     return (
         f"{data['suite']['goals']} held-out goals, success: {per} (SCP-MPC "
-        f"{_pct(metrics['mpc']['success_rate'])}); {fastest} runs "
-        f"{comp[fastest]['compute_speedup_vs_mpc_median']:.0f}x faster than SCP-MPC per step"
+        f"{_pct(metrics['mpc']['success_rate'])}); {fastest} needs {speed}"
     )
 
 

@@ -20,7 +20,9 @@ import reachboom_gym  # noqa: F401  (registers the envs)
 from studies.benchmarks import Row, row
 
 SINGLE_TARGET = 80_000.0
-VECTOR_TARGET = 5_000_000.0
+VECTOR_TARGET = 6_000_000.0
+#: The vector env against CartPole-v1's native vector env in the same run (issue 20).
+VECTOR_RATIO_TARGET = 0.45
 NUM_ENVS = 1024
 
 
@@ -122,11 +124,21 @@ def run(budget: str) -> list[Row]:
             f"ReachBoom-v0 vector env x{NUM_ENVS}, random actions",
             ours,
             "env-steps/s",
-            ">= 5,000,000",
+            ">= 6,000,000",
             ours >= VECTOR_TARGET,
             resets_per_step=resets,
         )
     )
     rows.append(row("env", f"CartPole-v1 native vector env x{NUM_ENVS} (same run)", ref, "env-steps/s"))
-    rows.append(row("env", "ratio ReachBoom vector / CartPole vector", ours / ref, "x"))
+    ratio = ours / ref
+    rows.append(
+        row(
+            "env",
+            "ratio ReachBoom vector / CartPole vector",
+            ratio,
+            "x",
+            f">= {VECTOR_RATIO_TARGET:g}",
+            ratio >= VECTOR_RATIO_TARGET,
+        )
+    )
     return rows
