@@ -1,7 +1,9 @@
 """Learned-policy benchmarks: compute per step of the distilled MLP against SCP-MPC, side by side.
 
 Both policies act on the same recorded MPC closed-loop observations (``ReachBoom-v0``, seeded goals)
-through the shared ``predict`` interface, interleaved, so the ratio is fair under machine load. The MPC
+through the shared ``predict`` interface, episode by episode in rounds (each policy runs an episode in
+turn, so its caches are warm as in a control loop); the ratio row is the median over episodes of the
+ratio within the episode, so a load change between episodes hits both sides alike. The MPC
 steps are warm (its first, cold step of each episode is excluded and reported separately); the student
 is timed on single observations, as a controller would call it. The shipped SB3 models are timed too
 (torch with one thread, the fastest setting for these small networks).
@@ -9,6 +11,7 @@ is timed on single observations, as a controller would call it. The shipped SB3 
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -72,26 +75,33 @@ def _run(budget: str) -> list[Row]:
     models = {n: MODELS_DIR / n for n in ("distilled_mpc", "sac", "sac_her", "ppo")}
     shipped = {n: p for n, p in models.items() if Path(p, "config.json").is_file()}
     policies = {n: LearnedPolicy.from_env(env, p) for n, p in shipped.items()}
-    mpc_cold, mpc_warm = [], []
+    mpc_cold: list[float] = []
+    mpc_warm: list[float] = []
     learned_times: dict[str, list[float]] = {n: [] for n in policies}
-    for _ in range(3 if budget == "small" else 5):  # interleave rounds: load affects both alike
-        c, w = _time_policy_on(mpc, episodes)
-        mpc_cold += c
-        mpc_warm += w
-        for n, pol in policies.items():
-            c, w = _time_policy_on(pol, episodes)
-            learned_times[n] += c + w
+    ratios: dict[str, list[float]] = {n: [] for n in policies}  # per episode: MPC warm / policy
+    for _ in range(3 if budget == "small" else 5):  # rounds; within each, episode by episode
+        for ep in episodes:  # every policy runs the episode in turn: a load change hits all alike
+            c, w = _time_policy_on(mpc, [ep])
+            mpc_cold += c
+            mpc_warm += w
+            t_ep = median(w)
+            for n, pol in policies.items():
+                c, w = _time_policy_on(pol, [ep])
+                learned_times[n] += c + w
+                ratios[n].append(t_ep / median(c + w))
     t_mpc = median(mpc_warm)
-    rows.append(row("learned", "SCP-MPC step (warm), predict", t_mpc * 1e3, "ms", "", None))
+    facts = {"load_avg_1min": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else float("nan")}
+    rows.append(row("learned", "SCP-MPC step (warm), predict", t_mpc * 1e3, "ms", "", None, **facts))
     t_cold = median(mpc_cold)
     rows.append(row("learned", "SCP-MPC step (cold first step), predict", t_cold * 1e3, "ms", "", None))
     for n, ts in learned_times.items():
         t = median(ts)
         name = f"{n} step, predict (p99 {percentile(ts, 99) * 1e6:.0f} us)"
         rows.append(row("learned", name, t * 1e6, "us", "", None))
-        ratio = t_mpc / t
+        ratio = median(ratios[n])  # the median over episodes of the same-episode ratio
         target = ">= 100x" if n == "distilled_mpc" else ""
         ok = (ratio >= 100.0) if n == "distilled_mpc" else None
-        rows.append(row("learned", f"{n}: MPC warm step / {n} step", ratio, "x", target, ok))
+        spread = {"ratio_p10": percentile(ratios[n], 10), "ratio_p90": percentile(ratios[n], 90)}
+        rows.append(row("learned", f"{n}: MPC warm step / {n} step", ratio, "x", target, ok, **spread))
     env.close()
     return rows
