@@ -57,6 +57,22 @@ def goal_observation(obs: FloatArray, joint_state_only: bool = True) -> dict[str
     }
 
 
+def goal_error_observation(obs: FloatArray) -> np.ndarray:
+    """Observations (B, 15) -> (B, 21) float32: [obs, q_goal - q (rad, rad, m), p_goal - p_ee (m)].
+
+    What ``studies.training.GoalErrorObservation`` gives agents trained with it (``observation:
+    goal_error`` in a shipped model's ``config.json``).
+    """
+    o = np.asarray(obs, dtype=np.float32)
+    q_err = o[:, OBS_SLICES["q_goal"]] - o[:, OBS_SLICES["q"]]
+    p_err = o[:, OBS_SLICES["p_goal"]] - o[:, OBS_SLICES["p_ee"]]
+    return np.concatenate([o, q_err, p_err], axis=1)
+
+
+#: Observation maps of the shipped models (``config.json`` ``observation``): name -> (B, 15) -> (B, n).
+OBSERVATION_MAPS: dict[str, Callable[[FloatArray], np.ndarray]] = {"goal_error": goal_error_observation}
+
+
 #: Algorithm names (as in ``studies.training.ALGORITHMS``) -> SB3 class names.
 _SB3_CLASSES = {"ppo": "PPO", "sac": "SAC", "sac_her": "SAC", "td3": "TD3", "a2c": "A2C", "ddpg": "DDPG"}
 #: A saved attribute only each algorithm has, to recognize a bare .zip (checked in this order).
@@ -113,14 +129,21 @@ def _find_vecnormalize(model_path: Path) -> Path | None:
     return next((c for c in candidates if c.is_file()), None)
 
 
-def sb3_actor(model: Any, u_max: ArrayLike, vec_normalize: Any = None) -> Actor:
+def sb3_actor(
+    model: Any, u_max: ArrayLike, vec_normalize: Any = None, observation: str | None = None
+) -> Actor:
     """obs (B, 15) -> physical actions (B, 3) for an SB3 model trained under ``RescaleAction``.
 
     Args:
         model: SB3 algorithm (its action space is the agent's normalized box, e.g. [-1, 1]^3).
         u_max: actuator limits (3,) of the env the policy runs in.
         vec_normalize: ``VecNormalize`` whose observation statistics the model was trained with.
+        observation: name of the observation map in :data:`OBSERVATION_MAPS` the model was trained
+            with (e.g. ``goal_error``), or None for the plain 15 floats.
     """
+    if observation is not None and observation not in OBSERVATION_MAPS:
+        raise ValueError(f"unknown observation map {observation!r}; accepted: {sorted(OBSERVATION_MAPS)}")
+    obs_map = OBSERVATION_MAPS[observation] if observation is not None else None
     from gymnasium import spaces
 
     high = np.asarray(u_max, dtype=float)
@@ -132,6 +155,8 @@ def sb3_actor(model: Any, u_max: ArrayLike, vec_normalize: Any = None) -> Actor:
 
     def act(obs: FloatArray) -> FloatArray:
         o: Any = goal_observation(obs, joint_only) if is_dict else np.asarray(obs, dtype=np.float32)
+        if obs_map is not None:
+            o = obs_map(o)
         if vec_normalize is not None:
             o = vec_normalize.normalize_obs(o)
         a, _ = model.predict(o, deterministic=True)
@@ -185,6 +210,11 @@ class LearnedPolicy(BasePolicy):
             shield keeps that error from asking the motors for more than the limit (it moves the command
             only where the student's would violate). RL baselines run without it unless asked, so their
             own violations are what the comparison reports.
+        action_repeat: env steps each network action is held for (the decision period the model was
+            trained with, ``studies.training.ActionRepeat``; a shipped model's ``config.json`` records
+            it). The policy is then stateful per env row: a row asks the network on its first step and
+            every ``action_repeat`` steps after, and :meth:`reset` (or ``episode_start``) restarts the
+            count. The speed shield, when on, acts on every env step (on the held action).
     """
 
     def __init__(
@@ -195,8 +225,14 @@ class LearnedPolicy(BasePolicy):
         meta: dict[str, Any] | None = None,
         clip: bool = True,
         speed_shield: tuple[ArrayLike, float] | None = None,
+        action_repeat: int = 1,
     ) -> None:
         super().__init__(u_max, clip=clip)
+        if int(action_repeat) != action_repeat or action_repeat < 1:
+            raise ValueError(f"action_repeat must be an integer >= 1, got {action_repeat!r}")
+        self.action_repeat = int(action_repeat)
+        self._held = np.zeros((0, 3))  # (B, 3) held actions
+        self._age = np.zeros(0, dtype=np.int64)  # (B,) env steps since each row's network call
         self.actor = actor
         self.name = name
         self.meta: dict[str, Any] = dict(meta or {})
@@ -261,11 +297,13 @@ class LearnedPolicy(BasePolicy):
         vecnormalize: str | Path | bool | None = None,
         name: str | None = None,
         algo: str | None = None,
+        observation: str | None = None,
     ) -> LearnedPolicy:
         """Load a model (see :meth:`from_env`) for actuator limits ``u_max`` (3,).
 
         ``vecnormalize``: a ``VecNormalize`` file; None looks next to an SB3 model; False means none.
         ``algo``: the SB3 algorithm (``ppo``, ``sac``, ...); None recognizes it from the file.
+        ``observation``: the observation map an SB3 model was trained with (:data:`OBSERVATION_MAPS`).
         """
         p = Path(path)
         if not p.exists() and (MODELS_DIR / str(path)).is_dir():
@@ -284,7 +322,8 @@ class LearnedPolicy(BasePolicy):
             sb3_cls: Any = _sb3_algorithm(p, algo)
             model = sb3_cls.load(p, device="cpu", custom_objects=_INFERENCE_ONLY)
             vn = _load_vecnormalize(vn_path) if vn_path is not None else None
-            return cls(sb3_actor(model, u_max, vn), u_max, name or p.stem, {"source": str(p)})
+            actor = sb3_actor(model, u_max, vn, observation)
+            return cls(actor, u_max, name or p.stem, {"source": str(p)})
         if p.suffix == ".pt":
             module = _load_torch(p)
             bounded = _bounded(module, u_max)
@@ -300,12 +339,41 @@ class LearnedPolicy(BasePolicy):
         model_file = folder / meta["model"]
         vn: Path | bool = folder / meta["vecnormalize"] if meta.get("vecnormalize") else False
         label = name or meta.get("name", folder.name)
-        pol = cls.load(model_file, u_max, vecnormalize=vn, name=label, algo=meta.get("algo"))
+        pol = cls.load(
+            model_file, u_max, vecnormalize=vn, name=label, algo=meta.get("algo"), observation=meta.get("observation")
+        )
         pol.meta = {**meta, "source": str(folder)}
+        repeat = meta.get("action_repeat", 1)
+        if int(repeat) != repeat or repeat < 1:
+            raise ValueError(f"{cfg_path}: action_repeat must be an integer >= 1, got {repeat!r}")
+        pol.action_repeat = int(repeat)
         return pol
 
+    def _reset_index(self, index: int) -> None:
+        if index < self._age.shape[0]:
+            self._age[index] = 0
+
+    def _reset_all(self) -> None:
+        self._held = np.zeros((0, 3))
+        self._age = np.zeros(0, dtype=np.int64)
+
+    def _held_actions(self, obs: FloatArray) -> FloatArray:
+        """The network's actions (B, 3), each asked for every ``action_repeat`` steps of its row."""
+        if self.action_repeat == 1:
+            return self.actor(obs)
+        b = obs.shape[0]
+        if self._age.shape[0] != b:  # a new batch size: every row starts a decision
+            self._held, self._age = np.zeros((b, 3)), np.zeros(b, dtype=np.int64)
+        due = self._age % self.action_repeat == 0
+        if due.all():
+            self._held = np.asarray(self.actor(obs), dtype=float).reshape(b, 3).copy()
+        elif due.any():
+            self._held[due] = np.asarray(self.actor(obs[due]), dtype=float).reshape(-1, 3)
+        self._age += 1
+        return self._held.copy()
+
     def _predict(self, obs: FloatArray) -> FloatArray:
-        u = self.actor(obs)
+        u = self._held_actions(obs)
         if self.speed_shield is None:
             return u
         qd_max, dt = self.speed_shield

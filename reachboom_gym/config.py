@@ -95,7 +95,7 @@ class EnvConfig:
         max_episode_steps: episode length in steps (time-outs are ``truncated``).
         goal_tolerance: success when the end-effector is within this distance of the goal, m ...
         speed_tolerance: ... and the end-effector speed is below this, m/s.
-        reward: reward kind (``paper``: minus the paper's stage cost; ``dense``; ``sparse``).
+        reward: reward kind (``paper``: minus the paper's stage cost; ``dense``; ``sparse``; ``reach``).
         Q, R: the paper's stage-cost weights (6,) and (3,) (diagonals; authors' values).
     """
 

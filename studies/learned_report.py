@@ -129,6 +129,120 @@ def _read_curve(path: Path) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
+#: Bootstrap resamples (over seeds) of the learning curves' 95 % confidence band.
+N_BOOTSTRAP = 2000
+
+
+def read_seed_curves(path: str | Path) -> dict[int, dict[str, np.ndarray]]:
+    """A ``seeds.csv`` (``studies.training.write_seed_curves``): seed -> column name -> values (n,)."""
+    out: dict[int, dict[str, list[float]]] = {}
+    for r in csv.DictReader(open(path)):
+        cols = out.setdefault(int(r["seed"]), {"env_steps": [], "wall_time_s": [], "success_rate": []})
+        for k in cols:
+            cols[k].append(float(r[k]))
+    return {s: {k: np.asarray(v) for k, v in c.items()} for s, c in out.items()}
+
+
+def aggregate_seeds(
+    curves: dict[int, dict[str, np.ndarray]], x: str, n_points: int = 60, seed: int = 0
+) -> dict[str, np.ndarray]:
+    """Mean success across seeds and its 95 % bootstrap confidence interval on a common grid of ``x``.
+
+    Each seed's curve (success rate vs ``x`` = ``env_steps`` or ``wall_time_s``) is interpolated
+    linearly onto ``n_points`` values of ``x`` from 0 to the shortest seed's last evaluation (so every
+    grid point has every seed; success is 0 at x = 0, before any learning). The interval takes the 2.5
+    and 97.5 percentiles of the mean over :data:`N_BOOTSTRAP` resamples of the seeds with replacement.
+
+    Returns:
+        ``x`` (n_points,), ``mean``, ``lo``, ``hi`` (n_points,) in [0, 1], and ``per_seed`` (S, n_points).
+    """
+    if not curves:
+        raise ValueError("curves must hold at least one seed")
+    end = min(float(c[x][-1]) for c in curves.values())
+    grid = np.linspace(0.0, end, n_points)
+    per_seed = np.array(
+        [np.interp(grid, np.r_[0.0, c[x]], np.r_[0.0, c["success_rate"]]) for c in curves.values()]
+    )
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, per_seed.shape[0], size=(N_BOOTSTRAP, per_seed.shape[0]))
+    means = per_seed[picks].mean(axis=1)  # (N_BOOTSTRAP, n_points)
+    return {
+        "x": grid,
+        "mean": per_seed.mean(axis=0),
+        "lo": np.percentile(means, 2.5, axis=0),
+        "hi": np.percentile(means, 97.5, axis=0),
+        "per_seed": per_seed,
+    }
+
+
+def seed_curve_rows(models: Sequence[str]) -> list[dict[str, Any]]:
+    """Rows (model, x kind, x, mean, lo, hi) of every model's aggregated seed curves (those with seeds)."""
+    rows: list[dict[str, Any]] = []
+    for m in models:
+        path = MODELS_DIR / m / "seeds.csv"
+        if not path.is_file():
+            continue
+        curves = read_seed_curves(path)
+        for x in ("env_steps", "wall_time_s"):
+            agg = aggregate_seeds(curves, x)
+            for i in range(len(agg["x"])):
+                rows.append(
+                    {
+                        "model": m,
+                        "x_kind": x,
+                        "x": float(agg["x"][i]),
+                        "mean": float(agg["mean"][i]),
+                        "ci95_lo": float(agg["lo"][i]),
+                        "ci95_hi": float(agg["hi"][i]),
+                        "seeds": len(curves),
+                    }
+                )
+    return rows
+
+
+def write_seed_curves_csv(models: Sequence[str], path: str | Path) -> Path:
+    """The aggregated curves (:func:`seed_curve_rows`) as CSV."""
+    rows = seed_curve_rows(models)
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["model", "x_kind", "x", "mean", "ci95_lo", "ci95_hi", "seeds"])
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return out
+
+
+def plot_seed_curves(models: Sequence[str], path: str | Path) -> Path:
+    """PNG: validation success vs env steps and vs wall time, mean and 95 % bootstrap CI across seeds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for m in models:
+        path_m = MODELS_DIR / m / "seeds.csv"
+        if not path_m.is_file():
+            continue
+        curves = read_seed_curves(path_m)
+        for ax, x, scale in ((axes[0], "env_steps", 1.0), (axes[1], "wall_time_s", 1 / 60)):
+            agg = aggregate_seeds(curves, x)
+            (line,) = ax.plot(agg["x"] * scale, 100 * agg["mean"], label=f"{m} (mean of {len(curves)} seeds)")
+            ax.fill_between(agg["x"] * scale, 100 * agg["lo"], 100 * agg["hi"], color=line.get_color(), alpha=0.2)
+    axes[0].set(xlabel="env steps (0.1 s each)", ylabel="success on validation suite (%)")
+    axes[1].set(xlabel="training wall time (min, 2 runs sharing 2 cores)", ylabel="success (%)")
+    for ax in axes:
+        ax.axhline(90, color="grey", lw=0.8, ls="--")
+        ax.set_ylim(-3, 103)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    axes[0].set_title("RL learning curves: mean and 95 % bootstrap CI over seeds")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
 def plot_curves(models: Sequence[str], path: str | Path) -> Path:
     """PNG: validation success vs env steps (RL) and vs teacher labels (distillation)."""
     import matplotlib

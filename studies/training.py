@@ -60,11 +60,12 @@ class TrainConfig:
     Attributes:
         algo: ``ppo``, ``sac`` or ``sac_her`` (see :data:`ALGORITHMS`).
         seed: RNG seed of the algorithm and the training envs.
-        timesteps: env-step budget; ``None`` takes ``n_timesteps`` from the YAML.
+        timesteps: agent-step budget (decisions: env steps / ``ActionRepeat.repeat``); ``None`` takes
+            ``n_timesteps`` from the YAML.
         max_minutes: wall-clock budget, min (``None``: none); training stops at the first of the two.
         log_folder: RL Zoo log folder (run in ``<log_folder>/<algo>/<env>_<n>``).
         tensorboard: TensorBoard log folder (``""`` disables it).
-        eval_freq: env steps between evaluations (summed over the parallel envs).
+        eval_freq: agent steps (decisions) between evaluations (summed over the parallel envs).
         eval_episodes: goals in the fixed validation suite.
         eval_seed: seed of the validation suite.
         save_freq: env steps between checkpoints (``-1``: none).
@@ -121,6 +122,8 @@ class TrainResult:
         wall_time: training wall time, s (model construction excluded, evaluations included).
         stopped_by: ``"timesteps"``, ``"wall_time"`` or ``"interrupted"``.
         final_success: success rate of the last evaluation on the validation suite (``nan`` if none).
+        decisions: agent steps (SB3's ``num_timesteps``); ``env_steps / action_repeat`` up to the holds
+            cut short by episode ends.
     """
 
     run_dir: str
@@ -130,6 +133,7 @@ class TrainResult:
     wall_time: float
     stopped_by: str
     final_success: float
+    decisions: int = 0
 
 
 class JointStateGoalObservation(gym.ObservationWrapper):
@@ -157,6 +161,100 @@ class JointStateGoalObservation(gym.ObservationWrapper):
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
         return {**observation, "observation": observation["observation"][:6]}
+
+
+#: :class:`ActionRepeat`'s default period, env steps per decision.
+DEFAULT_REPEAT = 5
+
+
+def env_steps_taken(venv: Any) -> int:
+    """Env steps (of 0.1 s) taken so far by a vec env's Monitor-wrapped envs (each decision counts its
+    held steps), or -1 when the envs have no ``Monitor``."""
+    try:
+        return int(sum(venv.env_method("get_total_steps")))
+    except AttributeError:
+        return -1
+
+
+class ActionRepeat(gym.Wrapper):
+    """Each agent action is held for ``repeat`` env steps (a decision period of ``repeat * dt`` s).
+
+    A reach of the moderate limits is 60-100 env steps of 0.1 s; at ``repeat=5`` it is 12-20 decisions,
+    which shortens the credit assignment that SAC and PPO need for accelerate-then-brake. The hold ends
+    early when the episode does (success, or the time limit), so the wrapped episode ends at the same env
+    step as the unwrapped one. Reward of a decision: the sum of its env-step rewards; on a goal env
+    (``compute_reward``, for HER) the reward of its last env step, so that relabeled rewards
+    ``compute_reward(achieved, desired)`` match the stored ones. ``info`` is the last env step's.
+
+    :class:`policies.learned.LearnedPolicy` replays the same hold (its ``action_repeat``, recorded in a
+    shipped model's ``config.json``), so evaluation runs on the unwrapped registered env.
+    """
+
+    def __init__(self, env: gym.Env, repeat: int = 5) -> None:  # 5 = DEFAULT_REPEAT
+        if int(repeat) != repeat or repeat < 1:
+            raise ValueError(f"repeat must be an integer >= 1, got {repeat!r}")
+        super().__init__(env)
+        self.repeat = int(repeat)
+        self.goal_env = isinstance(env.observation_space, gym.spaces.Dict)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        total = 0.0
+        for _ in range(self.repeat):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            total = float(reward) if self.goal_env else total + float(reward)
+            if terminated or truncated:
+                break
+        return obs, total, terminated, truncated, info
+
+
+def action_repeat_of(hyperparams: dict[str, Any]) -> int:
+    """The ``ActionRepeat`` period in an RL Zoo hyperparameter dict's ``env_wrapper`` list (1 if none)."""
+    wrappers = hyperparams.get("env_wrapper") or []
+    for w in wrappers if isinstance(wrappers, list) else [wrappers]:
+        if isinstance(w, dict):
+            ((name, kwargs),) = w.items()
+            if name.endswith("ActionRepeat"):
+                return int((kwargs or {}).get("repeat", DEFAULT_REPEAT))
+        elif isinstance(w, str) and w.endswith("ActionRepeat"):
+            return DEFAULT_REPEAT
+    return 1
+
+
+class GoalErrorObservation(gym.ObservationWrapper):
+    """Appends the goal errors to the 15-float observation: (21,) = [obs, q_goal - q, p_goal - p_ee].
+
+    The errors are what a reach controller acts on; given them directly, the network need not learn
+    to subtract two inputs of ~0.7 m spread to cm precision. :func:`goal_error_observation` is the same
+    map for :class:`policies.learned.LearnedPolicy` (a shipped model's ``config.json`` records it as
+    ``observation: goal_error``).
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        space = env.observation_space
+        assert isinstance(space, gym.spaces.Box) and space.shape == (15,), "needs the (15,) observation"
+        span_q = space.high[6:9] - space.low[0:3]
+        span_p = space.high[9:12] - space.low[12:15]
+        self.observation_space = gym.spaces.Box(
+            np.r_[space.low, -span_q, -span_p].astype(np.float32),
+            np.r_[space.high, span_q, span_p].astype(np.float32),
+            dtype=np.float32,
+        )
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        from policies.learned import goal_error_observation
+
+        return goal_error_observation(observation[None, :])[0]
+
+
+def observation_map_of(hyperparams: dict[str, Any]) -> str | None:
+    """``goal_error`` when the ``env_wrapper`` list has :class:`GoalErrorObservation`, else None."""
+    wrappers = hyperparams.get("env_wrapper") or []
+    for w in wrappers if isinstance(wrappers, list) else [wrappers]:
+        name = next(iter(w)) if isinstance(w, dict) else str(w)
+        if name.endswith("GoalErrorObservation"):
+            return "goal_error"
+    return None
 
 
 class SuiteEvalCallback(EvalCallback):
@@ -188,14 +286,18 @@ class SuiteEvalCallback(EvalCallback):
         with open(self.curve_path, "a", newline="") as f:
             w = csv.writer(f)
             if new:
-                w.writerow(["env_steps", "wall_time_s", "success_rate", "mean_reward", "mean_ep_length"])
+                w.writerow(
+                    ["env_steps", "wall_time_s", "success_rate", "mean_reward", "mean_ep_length", "decisions"]
+                )
+            steps = env_steps_taken(self.training_env)
             w.writerow(
                 [
-                    self.num_timesteps,
+                    steps if steps >= 0 else self.num_timesteps,
                     f"{time.perf_counter() - self.t_start:.2f}",
                     f"{self.last_success:.4f}",
                     f"{self.last_mean_reward:.4f}",
                     f"{np.mean(self.evaluations_length[-1]):.2f}",
+                    self.num_timesteps,
                 ]
             )
 
@@ -369,15 +471,17 @@ def train(cfg: TrainConfig) -> TrainResult:
     wall = time.perf_counter() - t0
     manager.save_trained_model(model)
     evals = [c for c in manager.callbacks if hasattr(c, "last_success")]
+    env_steps = env_steps_taken(model.get_env())
     vecnorm = os.path.join(manager.params_path, "vecnormalize.pkl")
     result = TrainResult(
         run_dir=manager.save_path,
         model_path=os.path.join(manager.save_path, f"{env_id}.zip"),
         vecnormalize_path=vecnorm if manager.normalize else None,
-        env_steps=int(model.num_timesteps),
+        env_steps=env_steps if env_steps >= 0 else int(model.num_timesteps),
         wall_time=wall,
         stopped_by=_stop_reason(bool(limit and limit.hit), int(model.num_timesteps), manager.n_timesteps),
         final_success=evals[0].last_success if evals else float("nan"),
+        decisions=int(model.num_timesteps),
     )
     summary = {
         "result": asdict(result),
@@ -478,6 +582,8 @@ def export_model(run_dir: str | Path, out_dir: str | Path, name: str, which: str
         "env_id": env_id,
         "model": "model.zip",
         "vecnormalize": "vecnormalize.pkl" if has_vn else None,
+        "action_repeat": action_repeat_of(hyper),
+        "observation": observation_map_of(hyper),
         "checkpoint": note,
         "validation_success_at_checkpoint": val_success,
         "env_steps": env_steps,
@@ -494,5 +600,81 @@ def export_model(run_dir: str | Path, out_dir: str | Path, name: str, which: str
         "cpu_count": summary["cpu_count"],
         "load_average_at_end": summary["load_average_at_end"],
     }
+    (out / "config.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
+    return out
+
+
+def _checkpoint_success(run: Path, which: str) -> float:
+    """Validation success of a run's ``best`` (best mean reward) or ``final`` checkpoint."""
+    rows = list(csv.DictReader(open(run / "curve.csv"))) if (run / "curve.csv").is_file() else []
+    if not rows:
+        return float("nan")
+    row = max(rows, key=lambda r: float(r["mean_reward"])) if which == "best" else rows[-1]
+    return float(row["success_rate"])
+
+
+def median_run(run_dirs: list[str | Path], which: str = "best") -> Path:
+    """The run whose checkpoint ``which`` has the median validation success (lower seed on ties).
+
+    Args:
+        run_dirs: an odd or even number (>= 1) of run folders written by :func:`train` (seeds of one
+            algorithm); for an even number the lower of the two middle runs is taken.
+        which: ``best`` or ``final`` (see :func:`export_model`).
+    """
+    if not run_dirs:
+        raise ValueError("run_dirs must name at least one run folder")
+    runs = [Path(r) for r in run_dirs]
+    for r in runs:
+        if not (r / "train_summary.json").is_file():
+            raise ValueError(f"{r} is no training run (it has no train_summary.json)")
+    seeds = [json.loads((r / "train_summary.json").read_text())["config"]["seed"] for r in runs]
+    order = sorted(range(len(runs)), key=lambda i: (_checkpoint_success(runs[i], which), seeds[i]))
+    return runs[order[(len(runs) - 1) // 2]]
+
+
+def write_seed_curves(run_dirs: list[str | Path], path: str | Path) -> Path:
+    """All seeds' validation curves in one CSV: seed, env_steps, decisions, wall_time_s, success_rate."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["seed", "env_steps", "decisions", "wall_time_s", "success_rate"])
+        for r in map(Path, run_dirs):
+            seed = json.loads((r / "train_summary.json").read_text())["config"]["seed"]
+            for row in csv.DictReader(open(r / "curve.csv")):
+                w.writerow(
+                    [seed, row["env_steps"], row.get("decisions", row["env_steps"]), row["wall_time_s"],
+                     row["success_rate"]]
+                )
+    return out
+
+
+def export_median(
+    run_dirs: list[str | Path], out_dir: str | Path, name: str, which: str = "best"
+) -> Path:
+    """Export the median seed of ``run_dirs`` (:func:`median_run`) with every seed's curve and summary.
+
+    Writes what :func:`export_model` writes plus ``seeds.csv`` (:func:`write_seed_curves`) and, in
+    ``config.json``, ``seeds``: per seed its run folder, validation success at the checkpoint, env steps
+    and wall time, and ``median_of`` (how many seeds).
+    """
+    median = median_run(run_dirs, which)
+    out = export_model(median, out_dir, name, which)
+    write_seed_curves(run_dirs, out / "seeds.csv")
+    meta = json.loads((out / "config.json").read_text())
+    seeds = []
+    for r in map(Path, run_dirs):
+        summary = json.loads((r / "train_summary.json").read_text())
+        seeds.append(
+            {
+                "seed": summary["config"]["seed"],
+                "run_dir": str(r),
+                "validation_success_at_checkpoint": _checkpoint_success(r, which),
+                "env_steps": summary["result"]["env_steps"],
+                "wall_time_s": summary["result"]["wall_time"],
+            }
+        )
+    meta["seeds"] = seeds
+    meta["median_of"] = len(seeds)
     (out / "config.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
     return out

@@ -34,7 +34,7 @@ from reachboom_gym.model.safety import is_holdable
 FloatArray = NDArray[np.float64]
 
 #: Reward kinds accepted by ``reward=`` (see the env docstring for the formulas).
-REWARD_KINDS: tuple[str, ...] = ("paper", "dense", "sparse")
+REWARD_KINDS: tuple[str, ...] = ("paper", "dense", "sparse", "reach")
 #: RK4 substeps per second of control period for the torque models: 120/s (12 at dt = 0.1 s) keeps
 #: one step's error against a 512-substep reference <= 1e-4 (rad, m, rad/s, m/s; max over states in the
 #: joint range with |qd| <= qd_max and torques within the XL430 limits; tests/envs/test_integration.py).

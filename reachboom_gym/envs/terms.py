@@ -21,6 +21,9 @@ from numpy.typing import NDArray
 from reachboom_gym.config import EnvConfig
 
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
+#: The ``reach`` reward's bonus on the success step (in the ``dense`` reward's units, m): ~10x a whole
+#: decision's distance penalty at the start, so arriving slow is worth far more than hovering near.
+REACH_BONUS = 10.0
 #: What :func:`step_terms` takes per quantity: Python floats (one env) or rows of an array (N envs).
 Rows = Sequence[Any] | NDArray[np.float64]
 
@@ -51,7 +54,7 @@ class TaskConstants(NamedTuple):
         q_min, q_max: joint range (rad, rad, m); qd_max: joint speed limits (rad/s, rad/s, m/s).
         u_max: actuator limits (action units); inv_u_max: their inverses.
         Q, R: stage-cost weights (6,) and (3,).
-        reward_kind: 0 ``paper``, 1 ``dense``, 2 ``sparse``.
+        reward_kind: 0 ``paper``, 1 ``dense``, 2 ``sparse``, 3 ``reach``.
         oor_factor: reward factor on the step that ends an episode by leaving the range.
         ideal: the ``ideal`` plant (leaving the range ends the episode); else ``motor`` (it never does).
         goal_tolerance (m), speed_tolerance (m/s): the success condition.
@@ -86,7 +89,7 @@ class TaskConstants(NamedTuple):
             floats(1.0 / float(v) for v in config.u_max),
             floats(config.Q),
             floats(config.R),
-            {"paper": 0, "dense": 1, "sparse": 2}[config.reward],
+            {"paper": 0, "dense": 1, "sparse": 2, "reach": 3}[config.reward],
             1.0 + config.max_episode_steps,
             config.plant == "ideal",
             float(config.goal_tolerance),
@@ -307,9 +310,11 @@ def step_terms(
     violation = out_of_range | ops.any_positive((a0, a1, a2, w0, w1, w2, r0, r1, r2)) | touching
     if kind == 0:
         reward = -(cost_state + cost_input)
-    elif kind == 1:
+    elif kind == 1 or kind == 3:
         n0, n1, n2 = u0 * iu[0], u1 * iu[1], u2 * iu[2]
         reward = -distance - (0.01 / 3.0) * (n0 * n0 + n1 * n1 + n2 * n2)
+        if kind == 3:  # reach: dense plus REACH_BONUS on the success step (near *and* slow)
+            reward = reward + REACH_BONUS * success
     else:
         reward = success - 1.0  # 0 on success, else -1 (bools subtract as 0/1, floats or arrays)
     if ideal:  # leaving the range ends the episode: it costs as if that step repeated to the end
