@@ -99,6 +99,27 @@ def training_table(models: Sequence[str]) -> str:
     return head + "\n".join(rows) + "\n"
 
 
+def seeds_table(models: Sequence[str]) -> str:
+    """Markdown table of every training seed of each RL model (from its ``config.json`` ``seeds``)."""
+    rows = []
+    for m in models:
+        meta = model_meta(m)
+        for sd in meta.get("seeds", []):
+            shipped = "yes" if sd["seed"] == meta.get("seed") else ""
+            val = sd.get("validation_success_at_checkpoint")
+            rows.append(
+                f"| {m} | {sd['seed']} | {'' if val is None else f'{val:.0%}'} | {sd['env_steps']:,} "
+                f"| {sd['wall_time_s'] / 60:.1f} | {shipped} |"
+            )
+    if not rows:
+        return ""
+    head = (
+        "| model | seed | validation success at the checkpoint | env steps | wall time (min) | shipped |\n"
+        "|---|---|---|---|---|---|\n"
+    )
+    return head + "\n".join(rows) + "\n"
+
+
 def comparisons(report: EvaluationReport) -> dict[str, Any]:
     """Ratios the targets are stated in: each learned policy against MPC (effort, compute, success)."""
     m = report.metrics
@@ -333,6 +354,9 @@ def write_report(
     """
     comp = comparisons(report)
     plot_curves(models, figure_path)
+    seeds_png = Path(figure_path).with_name("learned_seed_curves.png")
+    plot_seed_curves(models, seeds_png)
+    write_seed_curves_csv(models, Path(json_path).with_name("learned_seed_curves.csv"))
     paper_png = Path(figure_path).with_name("learned_paper_task.png")
     plot_paper_task(models, paper_png)
     report.write(json_path, None)
@@ -372,6 +396,13 @@ def write_report(
         "### Training",
         "",
         training_table(models),
+        seeds_table(models),
+        f"![learning curves over seeds]({Path(figure_link).with_name(seeds_png.name).as_posix()})",
+        "",
+        "Mean validation success over the seeds with a 95 % bootstrap interval (data: "
+        "`learned_seed_curves.csv` beside this page's JSON); the shipped model is the median seed. "
+        "Below: the shipped models' own curves and the distillation.",
+        "",
         f"![learning curves]({figure_link})",
         "",
         f"![paper reach task]({Path(figure_link).with_name(paper_png.name).as_posix()})",

@@ -50,7 +50,7 @@ EVAL_SUITE_SEED = 10_000
 BEST_VECNORMALIZE = "best_vecnormalize.pkl"
 
 #: The shipped ``studies/hyperparams`` folder (package data, so an installed wheel has it too).
-HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"  # = studies.hyperparams.HYPERPARAMS_DIR
 
 
 @dataclass(frozen=True)
