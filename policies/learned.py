@@ -340,7 +340,12 @@ class LearnedPolicy(BasePolicy):
         vn: Path | bool = folder / meta["vecnormalize"] if meta.get("vecnormalize") else False
         label = name or meta.get("name", folder.name)
         pol = cls.load(
-            model_file, u_max, vecnormalize=vn, name=label, algo=meta.get("algo"), observation=meta.get("observation")
+            model_file,
+            u_max,
+            vecnormalize=vn,
+            name=label,
+            algo=meta.get("algo"),
+            observation=meta.get("observation"),
         )
         pol.meta = {**meta, "source": str(folder)}
         repeat = meta.get("action_repeat", 1)

@@ -10,10 +10,11 @@ by default (``--log-folder``, ``--tensorboard``). Nothing tracked is written unl
 exports the trained model to DIR (``policies/models/<name>`` is where the shipped models live).
 
 Examples:
-    python scripts/train.py --algo sac --seed 0 --max-minutes 30
-    python scripts/train.py --algo sac_her --timesteps 200000
+    python scripts/train.py --algo sac --seed 0 --max-minutes 12
+    python scripts/train.py --algo sac_her --timesteps 40000
     python scripts/train.py --algo ppo --timesteps 500 --eval-freq 250 --eval-episodes 2  # smoke
     python scripts/train.py --algo sac --export-from out/runs/sac/ReachBoom-v0_1 --ship policies/models/sac
+    python scripts/train.py --algo sac --export-from RUN_SEED0 RUN_SEED1 RUN_SEED2 --ship policies/models/sac
 """
 
 from __future__ import annotations
@@ -58,7 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--algo", choices=sorted(ALGORITHMS), default="sac")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--timesteps", type=int, default=None, help="env-step budget (default: the YAML's)")
+    p.add_argument(
+        "--timesteps", type=int, default=None, help="decision (agent-step) budget (default: the YAML's)"
+    )
     p.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget, minutes")
     p.add_argument("--log-folder", default=str(OUT_DIR), help=f"RL Zoo log folder (default {OUT_DIR})")
     p.add_argument(
@@ -66,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=str(OUT_DIR / "tb"),
         help=f'TensorBoard folder (default {OUT_DIR}/tb; "" disables it)',
     )
-    p.add_argument("--eval-freq", type=int, default=10_000, help="env steps between evaluations")
+    p.add_argument("--eval-freq", type=int, default=4_000, help="decisions between evaluations")
     p.add_argument("--eval-episodes", type=int, default=50, help="goals in the validation suite")
     p.add_argument("--eval-seed", type=int, default=EVAL_SUITE_SEED)
     p.add_argument("--save-freq", type=int, default=50_000, help="env steps between checkpoints (-1: none)")
@@ -81,7 +84,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--verbose", type=int, default=0)
     p.add_argument("--checkpoint-minutes", type=float, nargs="*", default=[], help="wall-clock checkpoints")
     p.add_argument("--ship", metavar="DIR", help="after training, export the best model to this folder")
-    p.add_argument("--export-from", metavar="RUN_DIR", help="no training: export RUN_DIR's model to --ship")
+    p.add_argument(
+        "--export-from",
+        metavar="RUN_DIR",
+        nargs="+",
+        help="no training: export RUN_DIR's model to --ship; several runs (seeds): the median seed's, "
+        "with every seed's curve (seeds.csv)",
+    )
     p.add_argument("--name", help="model name in tables (default: --algo)")
     p.add_argument("--which", default="best", help="checkpoint to ship: best, final, wallclock_<m>min")
     return p
@@ -101,14 +110,19 @@ def output_paths(args: argparse.Namespace) -> dict[str, Path]:
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     a = ap.parse_args(argv)
-    from studies.training import TrainConfig, export_model, train
+    from studies.training import TrainConfig, export_median, export_model, train
 
     if a.export_from:
         if not a.ship:
             ap.error("--export-from needs --ship DIR")
-        if not (Path(a.export_from) / "train_summary.json").is_file():
-            ap.error(f"--export-from {a.export_from!r} is no training run (it has no train_summary.json)")
-        print(f"exported {export_model(a.export_from, a.ship, a.name or a.algo, a.which)}")
+        for run in a.export_from:
+            if not (Path(run) / "train_summary.json").is_file():
+                ap.error(f"--export-from {run!r} is no training run (it has no train_summary.json)")
+        name = a.name or a.algo
+        if len(a.export_from) == 1:
+            print(f"exported {export_model(a.export_from[0], a.ship, name, a.which)}")
+        else:
+            print(f"exported the median seed {export_median(a.export_from, a.ship, name, a.which)}")
         return 0
     cfg = TrainConfig(
         algo=a.algo,

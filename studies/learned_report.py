@@ -27,6 +27,8 @@ from reachboom_gym.plotting import save_figure
 TEST_SUITE_SEED = 500_000
 #: Shipped models in table order.
 SHIPPED = ("sac", "sac_her", "ppo", "distilled_mpc")
+#: Table suffix of an RL model run behind the speed shield.
+SHIELD_SUFFIX = "+shield"
 #: Baselines from the policy registry.
 BASELINES = ("mpc", "pd_saturated")
 
@@ -43,8 +45,13 @@ def evaluate_learned(
     seed: int = TEST_SUITE_SEED,
     progress: bool = True,
     on_episode: Callable[[EpisodeRecord], None] | None = None,
+    shielded: bool = True,
 ) -> EvaluationReport:
     """Run shipped models and registered baselines on ``ReachBoom-v0`` (moderate limits).
+
+    The RL models (SB3) run as trained (``<name>``: no speed shield, so their own violations count) and,
+    with ``shielded``, again behind :func:`policies.base.clip_speed_demand` (``<name>+shield``), the
+    speed shield the distilled student runs behind.
 
     Args:
         models: shipped model names (folders in :data:`MODELS_DIR`).
@@ -55,11 +62,14 @@ def evaluate_learned(
         on_episode: called with each finished episode record.
     """
 
-    def factory(name: str) -> Callable[[Any], LearnedPolicy]:
-        return lambda env: LearnedPolicy.from_env(env, MODELS_DIR / name, name=name)
+    def factory(name: str, shield: bool | None = None) -> Callable[[Any], LearnedPolicy]:
+        label = name + SHIELD_SUFFIX if shield else name
+        return lambda env: LearnedPolicy.from_env(env, MODELS_DIR / name, name=label, speed_shield=shield)
 
     policies: dict[str, Any] = {b: b for b in baselines}
     policies.update({m: factory(m) for m in models})
+    if shielded:  # the RL models again, behind the distilled student's speed shield
+        policies.update({m + SHIELD_SUFFIX: factory(m, True) for m in models if model_meta(m)["kind"] == "sb3"})
     return evaluate(
         policies, "ReachBoom-v0", suite=random_suite(n_goals, seed), progress=progress, on_episode=on_episode
     )
@@ -118,6 +128,52 @@ def seeds_table(models: Sequence[str]) -> str:
         "|---|---|---|---|---|---|\n"
     )
     return head + "\n".join(rows) + "\n"
+
+
+def _verdict(name: str, c: dict[str, Any], mpc: dict[str, Any]) -> tuple[list[str], list[str]]:
+    """What ``name`` does better and worse than MPC, from :func:`comparisons` entry ``c``."""
+    wins: list[str] = []
+    losses: list[str] = []
+
+    def side(better: bool, worse: bool, text: str) -> None:
+        (wins if better else losses if worse else []).append(text)
+
+    s, sm = c["success_rate"], mpc["success_rate"]
+    side(s > sm, s < sm, f"success {s:.0%} vs {sm:.0%}")
+    if s == sm:
+        wins.append(f"matches its success ({s:.0%})")
+    x = c["compute_speedup_vs_mpc_median"]
+    side(x > 1, x < 1, f"compute per step {x:.0f}x {'less' if x > 1 else 'more'} than MPC (median)")
+    if c["effort_ratio_to_mpc"] is not None:
+        e = c["effort_ratio_to_mpc"]
+        side(e < 1, e > 1, f"effort {e:.2f}x MPC's")
+    t, tm = c["time_to_goal_s"], c["mpc_time_to_goal_s"]
+    if np.isfinite(t) and np.isfinite(tm):
+        side(t < tm, t > tm, f"time to goal {t:.1f} s vs {tm:.1f} s")
+    v, vm = c["constraint_violation_steps"], mpc["constraint_violation_steps"]
+    side(v < vm, v > vm, f"constraint-violation steps {v} vs {vm}")
+    return wins, losses
+
+
+def verdict_table(report: EvaluationReport, models: Sequence[str]) -> str:
+    """Markdown: per policy, where it beats SCP-MPC and where it loses (all measured in this run)."""
+    comp = comparisons(report)
+    if not comp:
+        return ""
+    mpc = report.metrics["mpc"]
+    lines = ["| policy | beats MPC on | loses to MPC on |", "|---|---|---|"]
+    for name, c in comp.items():
+        base = name.removesuffix(SHIELD_SUFFIX)
+        if base not in models:
+            continue
+        wins, losses = _verdict(name, c, mpc)
+        meta = model_meta(base)
+        minutes = (meta.get("train_wall_time_s") or 0.0) / 60
+        seeds = meta.get("median_of", 1)
+        how = "distillation from MPC" if meta["kind"] != "sb3" else f"{seeds} seed(s) of RL training"
+        losses.append(f"needs training ({minutes:.0f} min per model; {how}) and retraining for other limits")
+        lines.append(f"| {name} | {'; '.join(wins) or '-'} | {'; '.join(losses)} |")
+    return "\n".join(lines) + "\n"
 
 
 def comparisons(report: EvaluationReport) -> dict[str, Any]:
@@ -250,7 +306,9 @@ def plot_seed_curves(models: Sequence[str], path: str | Path) -> Path:
         for ax, x, scale in ((axes[0], "env_steps", 1.0), (axes[1], "wall_time_s", 1 / 60)):
             agg = aggregate_seeds(curves, x)
             (line,) = ax.plot(agg["x"] * scale, 100 * agg["mean"], label=f"{m} (mean of {len(curves)} seeds)")
-            ax.fill_between(agg["x"] * scale, 100 * agg["lo"], 100 * agg["hi"], color=line.get_color(), alpha=0.2)
+            ax.fill_between(
+                agg["x"] * scale, 100 * agg["lo"], 100 * agg["hi"], color=line.get_color(), alpha=0.2
+            )
     axes[0].set(xlabel="env steps (0.1 s each)", ylabel="success on validation suite (%)")
     axes[1].set(xlabel="training wall time (min, 2 runs sharing 2 cores)", ylabel="success (%)")
     for ax in axes:
@@ -393,6 +451,15 @@ def write_report(
         )
     lines += [
         "",
+        "### Where the learned policies beat SCP-MPC and where they lose",
+        "",
+        "Measured in this run on the same goals (`+shield`: the RL model behind the speed shield "
+        "`policies.base.clip_speed_demand`, the distilled student's; without it the RL models ask the "
+        "saturating boom motor for more than its speed limit). Robustness (perturbed plants, noise, "
+        "delay) is not measured here: see the robustness study (`scripts/robustness.py`), whose "
+        "learned rows are only as recent as its last run.",
+        "",
+        verdict_table(report, models),
         "### Training",
         "",
         training_table(models),

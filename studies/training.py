@@ -85,7 +85,7 @@ class TrainConfig:
     max_minutes: float | None = None
     log_folder: str = "runs"
     tensorboard: str = "runs/tb"
-    eval_freq: int = 10_000
+    eval_freq: int = 4_000
     eval_episodes: int = 50
     eval_seed: int = EVAL_SUITE_SEED
     save_freq: int = 50_000
@@ -643,15 +643,18 @@ def write_seed_curves(run_dirs: list[str | Path], path: str | Path) -> Path:
             seed = json.loads((r / "train_summary.json").read_text())["config"]["seed"]
             for row in csv.DictReader(open(r / "curve.csv")):
                 w.writerow(
-                    [seed, row["env_steps"], row.get("decisions", row["env_steps"]), row["wall_time_s"],
-                     row["success_rate"]]
+                    [
+                        seed,
+                        row["env_steps"],
+                        row.get("decisions", row["env_steps"]),
+                        row["wall_time_s"],
+                        row["success_rate"],
+                    ]
                 )
     return out
 
 
-def export_median(
-    run_dirs: list[str | Path], out_dir: str | Path, name: str, which: str = "best"
-) -> Path:
+def export_median(run_dirs: list[str | Path], out_dir: str | Path, name: str, which: str = "best") -> Path:
     """Export the median seed of ``run_dirs`` (:func:`median_run`) with every seed's curve and summary.
 
     Writes what :func:`export_model` writes plus ``seeds.csv`` (:func:`write_seed_curves`) and, in

@@ -111,9 +111,9 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
     - ``reach``: ``dense`` plus 10 on the success step (:data:`~reachboom_gym.envs.terms.REACH_BONUS`):
       the success test (near *and* slow) in the reward, so braking pays; the RL baselines train on it.
 
-    Scales per step (start 0.05 m from the base, goals 0.3-1.8 m out): ``paper`` ~ -1e-3 … -0.05
-    (small beside SAC's entropy term), ``dense`` ~ -2 … -0.01, ``sparse`` -1 or 0, ``reach`` as
-    ``dense`` and +10 once.
+    Scales per step (the start is 0.25-1.8 m from the sampled goals): ``paper`` -0.06 at the start to
+    ~ -1e-5 at the goal (input cost <= 1.4e-3; small beside SAC's entropy term), ``dense`` -1.8 to 0
+    (effort <= 0.01), ``sparse`` -1 or 0, ``reach`` as ``dense`` and +10 once.
 
     Under ``plant="ideal"``, on the step that leaves the joint range the reward is multiplied by
     (1 + max_episode_steps), so ending an episode early never beats staying: it costs as if that step
@@ -197,7 +197,8 @@ class ReachBoomEnv(gym.Env[NDArray[np.float32], NDArray[np.float64]]):
       there the env keeps the registered 200; construct the class (in a ``TimeLimit``) or use the native
       vector env to change both.
     - ``goal_region``: :class:`~reachboom_gym.envs.task.GoalRegion` or a dict of its fields.
-    - ``goal_tolerance`` (m), ``speed_tolerance`` (m/s), ``reward`` (``paper``/``dense``/``sparse``/``reach``).
+    - ``goal_tolerance`` (m), ``speed_tolerance`` (m/s), ``reward`` (``paper``/``dense``/``sparse``/
+      ``reach``).
     - ``params``: :class:`~reachboom_gym.model.BoomParams` of the task (and default simulator;
       ``qd_saturation`` is what the ``motor`` plant's joints can do, ``qd_max`` the safety limit).
     - ``backend``: None (a ``SimBackend`` from the config), a ``Backend``, or ``factory(config) ->

@@ -38,8 +38,11 @@ def _train(tmp_path: Path, algo: str, extra: list[str]) -> dict[str, object]:
     [
         ("ppo", ["--timesteps", "512", "--hyperparams", "n_steps=32", "batch_size=64", "n_epochs=2"]),
         ("sac", ["--timesteps", "400", "--hyperparams", "learning_starts=100", "batch_size=64"]),
-        # HER samples only from finished episodes: 2 envs x 200 steps end at 400 env steps
-        ("sac_her", ["--timesteps", "600", "--hyperparams", "n_envs=2", "learning_starts=450", "batch_size=64"]),  # noqa: E501
+        # HER samples only from finished episodes: 2 envs x 40 decisions (of 5 env steps) end at 80
+        (
+            "sac_her",
+            ["--timesteps", "200", "--hyperparams", "n_envs=2", "learning_starts=100", "batch_size=64"],
+        ),  # noqa: E501
     ],
 )
 def test_train_each_algorithm_end_to_end(tmp_path: Path, algo: str, extra: list[str]) -> None:
@@ -86,22 +89,21 @@ def test_fixed_eval_suite_scores_the_same_goals(tmp_path: Path) -> None:
     assert len({(r["mean_reward"], r["mean_ep_length"]) for r in rows}) == 1
 
 
-CONFS = (
-    [None]
-    if os.environ.get("REACHBOOM_BUDGET", "full") == "small"
-    else [None, "studies/hyperparams/sac.yml"]
-)
+CONFS = [None] if os.environ.get("REACHBOOM_BUDGET", "full") == "small" else [None, "installed"]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("conf", CONFS)
 def test_rl_zoo_cli_trains_on_reachboom(tmp_path: Path, conf: str | None) -> None:
-    """The issue's command (RL Zoo's default SAC hyperparameters), and with our YAML (full budget)."""
+    """RL Zoo's default SAC hyperparameters, and (full budget) the project's YAML by its printed path."""
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", "ReachBoom-v0"]
     cmd += ["--gym-packages", "reachboom_gym", "-n", "300", "-f", str(tmp_path), "--eval-freq", "-1"]
     cmd += ["--seed", "0", "--num-threads", "1", "-params", "learning_starts:100"]
-    if conf is not None:
-        cmd += ["--conf-file", conf]
+    if conf is not None:  # the documented command: the YAML path the installed package prints
+        path = subprocess.run(
+            [sys.executable, "-m", "studies.hyperparams", "sac"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+        cmd += ["--conf-file", path]
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
     assert list(tmp_path.glob("sac/ReachBoom-v0_1/ReachBoom-v0.zip"))
