@@ -69,7 +69,9 @@ def evaluate_learned(
     policies: dict[str, Any] = {b: b for b in baselines}
     policies.update({m: factory(m) for m in models})
     if shielded:  # the RL models again, behind the distilled student's speed shield
-        policies.update({m + SHIELD_SUFFIX: factory(m, True) for m in models if model_meta(m)["kind"] == "sb3"})
+        policies.update(
+            {m + SHIELD_SUFFIX: factory(m, True) for m in models if model_meta(m)["kind"] == "sb3"}
+        )
     return evaluate(
         policies, "ReachBoom-v0", suite=random_suite(n_goals, seed), progress=progress, on_episode=on_episode
     )
@@ -145,11 +147,11 @@ def _verdict(name: str, c: dict[str, Any], mpc: dict[str, Any]) -> tuple[list[st
     x = c["compute_speedup_vs_mpc_median"]
     side(x > 1, x < 1, f"compute per step {x:.0f}x {'less' if x > 1 else 'more'} than MPC (median)")
     if c["effort_ratio_to_mpc"] is not None:
-        e = c["effort_ratio_to_mpc"]
-        side(e < 1, e > 1, f"effort {e:.2f}x MPC's")
+        e = c["effort_ratio_to_mpc"]  # within 2 %: a tie, listed on neither side
+        side(e < 0.98, e > 1.02, f"effort {e:.2f}x MPC's")
     t, tm = c["time_to_goal_s"], c["mpc_time_to_goal_s"]
-    if np.isfinite(t) and np.isfinite(tm):
-        side(t < tm, t > tm, f"time to goal {t:.1f} s vs {tm:.1f} s")
+    if np.isfinite(t) and np.isfinite(tm):  # compared at the 0.1 s the table prints
+        side(round(t, 1) < round(tm, 1), round(t, 1) > round(tm, 1), f"time to goal {t:.1f} s vs {tm:.1f} s")
     v, vm = c["constraint_violation_steps"], mpc["constraint_violation_steps"]
     side(v < vm, v > vm, f"constraint-violation steps {v} vs {vm}")
     return wins, losses

@@ -21,9 +21,15 @@ def test_learned_report_smoke(tmp_path: Path) -> None:
     md = (tmp_path / "learned.md").read_text()
     assert "| distilled_mpc |" in md and "| pd_saturated |" in md and "## Training" in md
     data = json.loads((tmp_path / "learned.json").read_text())
-    assert set(data["metrics"]) == {"pd_saturated", "distilled_mpc", "sac"}
-    assert len(data["episodes"]) == 6 and data["suite"]["goals"] == 2
-    for png in ("learned_curves.png", "learned_paper_task.png"):
+    # The RL model runs as trained and behind the speed shield; the student has its shield built in.
+    assert set(data["metrics"]) == {"pd_saturated", "distilled_mpc", "sac", "sac+shield"}
+    assert data["metrics"]["sac+shield"]["constraint_violation_steps"] <= data["metrics"]["sac"][
+        "constraint_violation_steps"
+    ]
+    assert len(data["episodes"]) == 8 and data["suite"]["goals"] == 2
+    rows = (tmp_path / "learned_seed_curves.csv").read_text().splitlines()
+    assert rows[0] == "model,x_kind,x,mean,ci95_lo,ci95_hi,seeds" and any(r.startswith("sac,") for r in rows)
+    for png in ("learned_curves.png", "learned_paper_task.png", "learned_seed_curves.png"):
         assert (tmp_path / "figures" / png).read_bytes()[:4] == b"\x89PNG"
     assert "](figures/learned_curves.png)" in md  # linked from the markdown's own folder
 
