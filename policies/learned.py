@@ -129,6 +129,25 @@ def _find_vecnormalize(model_path: Path) -> Path | None:
     return next((c for c in candidates if c.is_file()), None)
 
 
+def _zoo_wrappers(model_path: Path) -> dict[str, Any]:
+    """``action_repeat`` and ``observation`` of a bare SB3 model in an RL Zoo run folder, read from the
+    run's ``<env>/config.yml`` wrapper list (``{}`` when there is none)."""
+    import re
+
+    for cfg in sorted(model_path.parent.glob("*/config.yml")):
+        text = cfg.read_text()
+        out: dict[str, Any] = {}
+        m = re.search(r"ActionRepeat:\s*\n\s*repeat:\s*(\d+)", text)
+        if m:
+            out["action_repeat"] = int(m.group(1))
+        elif "ActionRepeat" in text:
+            out["action_repeat"] = 5  # studies.training.ActionRepeat's default
+        if "GoalErrorObservation" in text:
+            out["observation"] = "goal_error"
+        return out
+    return {}
+
+
 def sb3_actor(
     model: Any, u_max: ArrayLike, vec_normalize: Any = None, observation: str | None = None
 ) -> Actor:
@@ -304,6 +323,8 @@ class LearnedPolicy(BasePolicy):
         ``vecnormalize``: a ``VecNormalize`` file; None looks next to an SB3 model; False means none.
         ``algo``: the SB3 algorithm (``ppo``, ``sac``, ...); None recognizes it from the file.
         ``observation``: the observation map an SB3 model was trained with (:data:`OBSERVATION_MAPS`).
+        A bare SB3 model inside an RL Zoo run folder takes its ``action_repeat`` and observation map
+        from the run's ``<env>/config.yml`` (the ``ActionRepeat`` / ``GoalErrorObservation`` wrappers).
         """
         p = Path(path)
         if not p.exists() and (MODELS_DIR / str(path)).is_dir():
@@ -322,8 +343,11 @@ class LearnedPolicy(BasePolicy):
             sb3_cls: Any = _sb3_algorithm(p, algo)
             model = sb3_cls.load(p, device="cpu", custom_objects=_INFERENCE_ONLY)
             vn = _load_vecnormalize(vn_path) if vn_path is not None else None
-            actor = sb3_actor(model, u_max, vn, observation)
-            return cls(actor, u_max, name or p.stem, {"source": str(p)})
+            zoo = _zoo_wrappers(p) if observation is None else {}  # a bare model in its run folder
+            actor = sb3_actor(model, u_max, vn, observation or zoo.get("observation"))
+            pol = cls(actor, u_max, name or p.stem, {"source": str(p)})
+            pol.action_repeat = int(zoo.get("action_repeat", 1))
+            return pol
         if p.suffix == ".pt":
             module = _load_torch(p)
             bounded = _bounded(module, u_max)

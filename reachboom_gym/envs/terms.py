@@ -21,8 +21,8 @@ from numpy.typing import NDArray
 from reachboom_gym.config import EnvConfig
 
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
-#: The ``reach`` reward's bonus on the success step (in the ``dense`` reward's units, m): ~10x a whole
-#: decision's distance penalty at the start, so arriving slow is worth far more than hovering near.
+#: The ``reach`` reward's bonus on the success step, in the ``dense`` reward's units (m per step): the
+#: distance penalty of 10 steps at 1 m, so arriving near *and* slow pays more than hovering near.
 REACH_BONUS = 10.0
 #: What :func:`step_terms` takes per quantity: Python floats (one env) or rows of an array (N envs).
 Rows = Sequence[Any] | NDArray[np.float64]
