@@ -27,6 +27,8 @@ from reachboom_gym.plotting import save_figure
 TEST_SUITE_SEED = 500_000
 #: Shipped models in table order.
 SHIPPED = ("sac", "sac_her", "ppo", "distilled_mpc")
+#: Table suffix of an RL model run behind the speed shield.
+SHIELD_SUFFIX = "+shield"
 #: Baselines from the policy registry.
 BASELINES = ("mpc", "pd_saturated")
 
@@ -43,8 +45,13 @@ def evaluate_learned(
     seed: int = TEST_SUITE_SEED,
     progress: bool = True,
     on_episode: Callable[[EpisodeRecord], None] | None = None,
+    shielded: bool = True,
 ) -> EvaluationReport:
     """Run shipped models and registered baselines on ``ReachBoom-v0`` (moderate limits).
+
+    The RL models (SB3) run as trained (``<name>``: no speed shield, so their own violations count) and,
+    with ``shielded``, again behind :func:`policies.base.clip_speed_demand` (``<name>+shield``), the
+    speed shield the distilled student runs behind.
 
     Args:
         models: shipped model names (folders in :data:`MODELS_DIR`).
@@ -55,11 +62,16 @@ def evaluate_learned(
         on_episode: called with each finished episode record.
     """
 
-    def factory(name: str) -> Callable[[Any], LearnedPolicy]:
-        return lambda env: LearnedPolicy.from_env(env, MODELS_DIR / name, name=name)
+    def factory(name: str, shield: bool | None = None) -> Callable[[Any], LearnedPolicy]:
+        label = name + SHIELD_SUFFIX if shield else name
+        return lambda env: LearnedPolicy.from_env(env, MODELS_DIR / name, name=label, speed_shield=shield)
 
     policies: dict[str, Any] = {b: b for b in baselines}
     policies.update({m: factory(m) for m in models})
+    if shielded:  # the RL models again, behind the distilled student's speed shield
+        policies.update(
+            {m + SHIELD_SUFFIX: factory(m, True) for m in models if model_meta(m)["kind"] == "sb3"}
+        )
     return evaluate(
         policies, "ReachBoom-v0", suite=random_suite(n_goals, seed), progress=progress, on_episode=on_episode
     )
@@ -99,6 +111,73 @@ def training_table(models: Sequence[str]) -> str:
     return head + "\n".join(rows) + "\n"
 
 
+def seeds_table(models: Sequence[str]) -> str:
+    """Markdown table of every training seed of each RL model (from its ``config.json`` ``seeds``)."""
+    rows = []
+    for m in models:
+        meta = model_meta(m)
+        for sd in meta.get("seeds", []):
+            shipped = "yes" if sd["seed"] == meta.get("seed") else ""
+            val = sd.get("validation_success_at_checkpoint")
+            rows.append(
+                f"| {m} | {sd['seed']} | {'' if val is None else f'{val:.0%}'} | {sd['env_steps']:,} "
+                f"| {sd['wall_time_s'] / 60:.1f} | {shipped} |"
+            )
+    if not rows:
+        return ""
+    head = (
+        "| model | seed | validation success at the checkpoint | env steps | wall time (min) | shipped |\n"
+        "|---|---|---|---|---|---|\n"
+    )
+    return head + "\n".join(rows) + "\n"
+
+
+def _verdict(name: str, c: dict[str, Any], mpc: dict[str, Any]) -> tuple[list[str], list[str]]:
+    """What ``name`` does better and worse than MPC, from :func:`comparisons` entry ``c``."""
+    wins: list[str] = []
+    losses: list[str] = []
+
+    def side(better: bool, worse: bool, text: str) -> None:
+        (wins if better else losses if worse else []).append(text)
+
+    s, sm = c["success_rate"], mpc["success_rate"]
+    side(s > sm, s < sm, f"success {s:.0%} vs {sm:.0%}")
+    if s == sm:
+        wins.append(f"matches its success ({s:.0%})")
+    x = c["compute_speedup_vs_mpc_median"]
+    side(x > 1, x < 1, f"compute per step {x:.0f}x {'less' if x > 1 else 'more'} than MPC (median)")
+    if c["effort_ratio_to_mpc"] is not None:
+        e = c["effort_ratio_to_mpc"]  # within 2 %: a tie, listed on neither side
+        side(e < 0.98, e > 1.02, f"effort {e:.2f}x MPC's")
+    t, tm = c["time_to_goal_s"], c["mpc_time_to_goal_s"]
+    if np.isfinite(t) and np.isfinite(tm):  # compared at the 0.1 s the table prints
+        side(round(t, 1) < round(tm, 1), round(t, 1) > round(tm, 1), f"time to goal {t:.1f} s vs {tm:.1f} s")
+    v, vm = c["constraint_violation_steps"], mpc["constraint_violation_steps"]
+    side(v < vm, v > vm, f"constraint-violation steps {v} vs {vm}")
+    return wins, losses
+
+
+def verdict_table(report: EvaluationReport, models: Sequence[str]) -> str:
+    """Markdown: per policy, where it beats SCP-MPC and where it loses (all measured in this run)."""
+    comp = comparisons(report)
+    if not comp:
+        return ""
+    mpc = report.metrics["mpc"]
+    lines = ["| policy | beats MPC on | loses to MPC on |", "|---|---|---|"]
+    for name, c in comp.items():
+        base = name.removesuffix(SHIELD_SUFFIX)
+        if base not in models:
+            continue
+        wins, losses = _verdict(name, c, mpc)
+        meta = model_meta(base)
+        minutes = (meta.get("train_wall_time_s") or 0.0) / 60
+        seeds = meta.get("median_of", 1)
+        how = "distillation from MPC" if meta["kind"] != "sb3" else f"{seeds} seed(s) of RL training"
+        losses.append(f"needs training ({minutes:.0f} min per model; {how}) and retraining for other limits")
+        lines.append(f"| {name} | {'; '.join(wins) or '-'} | {'; '.join(losses)} |")
+    return "\n".join(lines) + "\n"
+
+
 def comparisons(report: EvaluationReport) -> dict[str, Any]:
     """Ratios the targets are stated in: each learned policy against MPC (effort, compute, success)."""
     m = report.metrics
@@ -127,6 +206,122 @@ def _read_curve(path: Path) -> tuple[np.ndarray, np.ndarray]:
         np.array([float(r["env_steps"]) for r in rows]),
         np.array([float(r["success_rate"]) for r in rows]),
     )
+
+
+#: Bootstrap resamples (over seeds) of the learning curves' 95 % confidence band.
+N_BOOTSTRAP = 2000
+
+
+def read_seed_curves(path: str | Path) -> dict[int, dict[str, np.ndarray]]:
+    """A ``seeds.csv`` (``studies.training.write_seed_curves``): seed -> column name -> values (n,)."""
+    out: dict[int, dict[str, list[float]]] = {}
+    for r in csv.DictReader(open(path)):
+        cols = out.setdefault(int(r["seed"]), {"env_steps": [], "wall_time_s": [], "success_rate": []})
+        for k in cols:
+            cols[k].append(float(r[k]))
+    return {s: {k: np.asarray(v) for k, v in c.items()} for s, c in out.items()}
+
+
+def aggregate_seeds(
+    curves: dict[int, dict[str, np.ndarray]], x: str, n_points: int = 60, seed: int = 0
+) -> dict[str, np.ndarray]:
+    """Mean success across seeds and its 95 % bootstrap confidence interval on a common grid of ``x``.
+
+    Each seed's curve (success rate vs ``x`` = ``env_steps`` or ``wall_time_s``) is interpolated
+    linearly onto ``n_points`` values of ``x`` from 0 to the shortest seed's last evaluation (so every
+    grid point has every seed; success is 0 at x = 0, before any learning). The interval takes the 2.5
+    and 97.5 percentiles of the mean over :data:`N_BOOTSTRAP` resamples of the seeds with replacement.
+
+    Returns:
+        ``x`` (n_points,), ``mean``, ``lo``, ``hi`` (n_points,) in [0, 1], and ``per_seed`` (S, n_points).
+    """
+    if not curves:
+        raise ValueError("curves must hold at least one seed")
+    end = min(float(c[x][-1]) for c in curves.values())
+    grid = np.linspace(0.0, end, n_points)
+    per_seed = np.array(
+        [np.interp(grid, np.r_[0.0, c[x]], np.r_[0.0, c["success_rate"]]) for c in curves.values()]
+    )
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, per_seed.shape[0], size=(N_BOOTSTRAP, per_seed.shape[0]))
+    means = per_seed[picks].mean(axis=1)  # (N_BOOTSTRAP, n_points)
+    return {
+        "x": grid,
+        "mean": per_seed.mean(axis=0),
+        "lo": np.percentile(means, 2.5, axis=0),
+        "hi": np.percentile(means, 97.5, axis=0),
+        "per_seed": per_seed,
+    }
+
+
+def seed_curve_rows(models: Sequence[str]) -> list[dict[str, Any]]:
+    """Rows (model, x kind, x, mean, lo, hi) of every model's aggregated seed curves (those with seeds)."""
+    rows: list[dict[str, Any]] = []
+    for m in models:
+        path = MODELS_DIR / m / "seeds.csv"
+        if not path.is_file():
+            continue
+        curves = read_seed_curves(path)
+        for x in ("env_steps", "wall_time_s"):
+            agg = aggregate_seeds(curves, x)
+            for i in range(len(agg["x"])):
+                rows.append(
+                    {
+                        "model": m,
+                        "x_kind": x,
+                        "x": float(agg["x"][i]),
+                        "mean": float(agg["mean"][i]),
+                        "ci95_lo": float(agg["lo"][i]),
+                        "ci95_hi": float(agg["hi"][i]),
+                        "seeds": len(curves),
+                    }
+                )
+    return rows
+
+
+def write_seed_curves_csv(models: Sequence[str], path: str | Path) -> Path:
+    """The aggregated curves (:func:`seed_curve_rows`) as CSV."""
+    rows = seed_curve_rows(models)
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["model", "x_kind", "x", "mean", "ci95_lo", "ci95_hi", "seeds"])
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return out
+
+
+def plot_seed_curves(models: Sequence[str], path: str | Path) -> Path:
+    """PNG: validation success vs env steps and vs wall time, mean and 95 % bootstrap CI across seeds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for m in models:
+        path_m = MODELS_DIR / m / "seeds.csv"
+        if not path_m.is_file():
+            continue
+        curves = read_seed_curves(path_m)
+        for ax, x, scale in ((axes[0], "env_steps", 1.0), (axes[1], "wall_time_s", 1 / 60)):
+            agg = aggregate_seeds(curves, x)
+            (line,) = ax.plot(agg["x"] * scale, 100 * agg["mean"], label=f"{m} (mean of {len(curves)} seeds)")
+            ax.fill_between(
+                agg["x"] * scale, 100 * agg["lo"], 100 * agg["hi"], color=line.get_color(), alpha=0.2
+            )
+    axes[0].set(xlabel="env steps (0.1 s each)", ylabel="success on validation suite (%)")
+    axes[1].set(xlabel="training wall time (min, 2 runs sharing 2 cores)", ylabel="success (%)")
+    for ax in axes:
+        ax.axhline(90, color="grey", lw=0.8, ls="--")
+        ax.set_ylim(-3, 103)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    axes[0].set_title("RL learning curves: mean and 95 % bootstrap CI over seeds")
+    fig.tight_layout()
+    return save_figure(fig, path)
 
 
 def plot_curves(models: Sequence[str], path: str | Path) -> Path:
@@ -219,6 +414,9 @@ def write_report(
     """
     comp = comparisons(report)
     plot_curves(models, figure_path)
+    seeds_png = Path(figure_path).with_name("learned_seed_curves.png")
+    plot_seed_curves(models, seeds_png)
+    write_seed_curves_csv(models, Path(json_path).with_name("learned_seed_curves.csv"))
     paper_png = Path(figure_path).with_name("learned_paper_task.png")
     plot_paper_task(models, paper_png)
     report.write(json_path, None)
@@ -255,9 +453,25 @@ def write_report(
         )
     lines += [
         "",
+        "### Where the learned policies beat SCP-MPC and where they lose",
+        "",
+        "Measured in this run on the same goals (`+shield`: the RL model behind the speed shield "
+        "`policies.base.clip_speed_demand`, the distilled student's; without it the RL models ask the "
+        "saturating boom motor for more than its speed limit). Robustness (perturbed plants, noise, "
+        "delay) is not measured here: see the robustness study (`scripts/robustness.py`), whose "
+        "learned rows are only as recent as its last run.",
+        "",
+        verdict_table(report, models),
         "### Training",
         "",
         training_table(models),
+        seeds_table(models),
+        f"![learning curves over seeds]({Path(figure_link).with_name(seeds_png.name).as_posix()})",
+        "",
+        "Mean validation success over the seeds with a 95 % bootstrap interval (data: "
+        "`learned_seed_curves.csv` beside this page's JSON); the shipped model is the median seed. "
+        "Below: the shipped models' own curves and the distillation.",
+        "",
         f"![learning curves]({figure_link})",
         "",
         f"![paper reach task]({Path(figure_link).with_name(paper_png.name).as_posix()})",

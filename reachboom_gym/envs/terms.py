@@ -24,6 +24,9 @@ from numpy.typing import NDArray
 from reachboom_gym.config import EnvConfig
 
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
+#: The ``reach`` reward's bonus on the success step, in the ``dense`` reward's units (m per step): the
+#: distance penalty of 10 steps at 1 m, so arriving near *and* slow pays more than hovering near.
+REACH_BONUS = 10.0
 #: What :func:`step_terms` takes per quantity: Python floats (one env) or rows of an array (N envs).
 Rows = Sequence[Any] | NDArray[np.float64]
 
@@ -54,7 +57,7 @@ class TaskConstants(NamedTuple):
         q_min, q_max: joint range (rad, rad, m); qd_max: joint speed limits (rad/s, rad/s, m/s).
         u_max: actuator limits (action units); inv_u_max: their inverses.
         Q, R: stage-cost weights (6,) and (3,).
-        reward_kind: 0 ``paper``, 1 ``dense``, 2 ``sparse``.
+        reward_kind: 0 ``paper``, 1 ``dense``, 2 ``sparse``, 3 ``reach``.
         oor_factor: reward factor on the step that ends an episode by leaving the range.
         ideal: the ``ideal`` plant (leaving the range ends the episode); else ``motor`` (it never does).
         goal_tolerance (m), speed_tolerance (m/s): the success condition.
@@ -89,7 +92,7 @@ class TaskConstants(NamedTuple):
             floats(1.0 / float(v) for v in config.u_max),
             floats(config.Q),
             floats(config.R),
-            {"paper": 0, "dense": 1, "sparse": 2}[config.reward],
+            {"paper": 0, "dense": 1, "sparse": 2, "reach": 3}[config.reward],
             1.0 + config.max_episode_steps,
             config.plant == "ideal",
             float(config.goal_tolerance),
@@ -355,9 +358,11 @@ def step_terms(
     cost_state, cost_input, cons, out_of_range, violation = ops.limits(x, goal, u, qd_demand, touching, k)
     if kind == 0:
         reward = -(cost_state + cost_input)
-    elif kind == 1:
+    elif kind == 1 or kind == 3:
         n0, n1, n2 = u0 * iu[0], u1 * iu[1], u2 * iu[2]
         reward = -distance - (0.01 / 3.0) * (n0 * n0 + n1 * n1 + n2 * n2)
+        if kind == 3:  # reach: dense plus REACH_BONUS on the success step (near *and* slow)
+            reward = reward + REACH_BONUS * success
     else:
         reward = success - 1.0  # 0 on success, else -1 (bools subtract as 0/1, floats or arrays)
     if ideal:  # leaving the range ends the episode: it costs as if that step repeated to the end
