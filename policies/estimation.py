@@ -30,25 +30,25 @@ wrapper's filter is always a bank; with one candidate delay and no cap identific
 filter above):
 
 - an *actuation delay* of d periods (the plant applies u[k-d]): integral action on an undelayed model
-  fights it (the estimate chases the lag and the closed loop oscillates; ``mpc_robust`` before the bank:
+  fights it (the estimate chases the lag and the closed loop oscillates; the default MPC before the bank:
   15 % success at 0.3 s). The bank runs one filter per candidate d with the delayed-input model
   (predicting with the buffered command u[k-1-d]), weighs them by innovation likelihood (MMAE), and the
   wrapper hands the inner policy the most probable filter's state propagated d periods ahead with the
   commands already sent (a Smith predictor), the state its next command acts on. ``delays`` are the
-  candidates (the wrapper's default: 0 only; ``mpc_robust``: 0-3 periods, from none through the bus's
+  candidates (the wrapper's default: 0 only; the default MPC's: 0-3 periods, from none through the bus's
   one period to a slow link's 0.3 s);
 - a *speed cap* (the deployer's no-load speed, paper Fig. 10): when the measured rate stays flat for a
   few periods while the model expects it to accelerate, the joint is capped at that speed; the filters
   then predict with the capped acceleration, so w does not wind up explaining the acceleration the
-  actuator cannot give (``identify_rate_caps``; before it, ``mpc_robust`` overshot the goal at half the
+  actuator cannot give (``identify_rate_caps``; before it, the default MPC overshot the goal at half the
   no-load speed: 85 %).
 >>> import gymnasium as gym, reachboom_gym                                        # doctest: +SKIP
 >>> from policies.registry import make_policy
 >>> policy = make_policy("mpc", gym.make("ReachBoom-v0"))   # MPC + filter bank + offset-free (default)
 
 The default SCP-MPC (:meth:`policies.mpc.MPCPolicy.from_env` on the accel model, registry ``mpc``) runs
-this wrapper in front of its loop (``MPCPolicy.estimator``); ``mpc_robust`` below names that estimator
-configuration (delays 0-3, cap identification, speed back-off) before it became the default.
+this wrapper in front of its loop (``MPCPolicy.estimator``): delays 0-3, cap identification, speed
+back-off; ``mpc_bare`` is the loop without it.
 """
 
 from __future__ import annotations
@@ -282,7 +282,7 @@ class DelayBank:
     come back. The estimate is the most probable filter's (``best``); while every filter
     predicts the same (no input yet) the first candidate wins the tie.
 
-    Measured on the robustness study's cells (reset seeds 0-9, ``mpc_robust``): the delay cells end
+    Measured on the robustness study's cells (reset seeds 0-9, the default ``mpc``): the delay cells end
     with the true delay in every episode (1, 2, 3); the other plants mostly with 0. Exceptions, which
     cost no episode there: after a push the bank can settle on a wrong delay (push 0.03 N*s: 8 of 10
     episodes end with 1-3; the impulse is a rate jump no candidate predicts, and near the goal the
@@ -459,7 +459,7 @@ class DelayBank:
 #: 0.5, 0.3: 100 %, 1.0: 100 % but sensor noise 0.01 falls to 80 %). What it cost on a single
 #: undelayed filter: integral action fought a 3-period delay and a deploy-rate cap (the estimate wound
 #: up while the plant could not follow); the delay bank and the cap identification (``DelayBank``)
-#: remove both with this tuning unchanged (``mpc_robust``).
+#: remove both with this tuning unchanged (the default ``mpc``).
 DEFAULT_SIGMA_Q = 0.01
 DEFAULT_SIGMA_QD = 0.1
 #: sigma_accel as a fraction of the actuator limit.

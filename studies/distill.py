@@ -17,7 +17,9 @@ Pipeline (:func:`distill`), every random draw seeded from ``DistillConfig.seed``
    (success, effort, labels) is returned and saved beside the model.
 
 The teacher is any policy with the shared interface (``predict``/``reset``); by default
-``MPCPolicy.from_env(env, **teacher_kwargs)``.
+``MPCPolicy.from_env(env, estimator=False)``: the safe SCP-MPC's bare loop. The default MPC's estimator
+assumes its own commands reached the plant, which is false on the DAgger rounds' student steps; the
+student's own speed shield (``LearnedPolicy.speed_shield``) clips what it asks of the motors.
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ class DistillConfig:
         lr: Adam learning rate.
         val_episodes: validation goals scored after BC and after each round.
         seed: seed of everything (goals, mixing, initialization, minibatches).
-        teacher_kwargs: keyword arguments of ``MPCPolicy.from_env``.
+        teacher_kwargs: keyword arguments of ``MPCPolicy.from_env`` (default ``{"estimator": False}``).
     """
 
     env_id: str = "ReachBoom-v0"
@@ -71,7 +73,7 @@ class DistillConfig:
     lr: float = 1e-3
     val_episodes: int = 50
     seed: int = 0
-    teacher_kwargs: dict[str, Any] = field(default_factory=dict)
+    teacher_kwargs: dict[str, Any] = field(default_factory=lambda: {"estimator": False})
 
     def __post_init__(self) -> None:
         for name in ("bc_episodes", "bc_epochs", "batch_size", "val_episodes"):
