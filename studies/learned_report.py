@@ -312,7 +312,7 @@ def plot_seed_curves(models: Sequence[str], path: str | Path) -> Path:
                 agg["x"] * scale, 100 * agg["lo"], 100 * agg["hi"], color=line.get_color(), alpha=0.2
             )
     axes[0].set(xlabel="env steps (0.1 s each)", ylabel="success on validation suite (%)")
-    axes[1].set(xlabel="training wall time (min, 2 runs sharing 2 cores)", ylabel="success (%)")
+    axes[1].set(xlabel="training wall time (min; 2-3 runs shared the 2 cores)", ylabel="success (%)")
     for ax in axes:
         ax.axhline(90, color="grey", lw=0.8, ls="--")
         ax.set_ylim(-3, 103)
@@ -435,7 +435,10 @@ def write_report(
         "steps whose requested action exceeded the actuator limit; constraint violations are steps with "
         "any limit, joint-range or joint-speed constraint above zero. Compute is the wall time of one "
         f"`predict` call on this {os.cpu_count()}-core machine, shared with other jobs while measured "
-        f"(load average {os.getloadavg()[0]:.1f}).",
+        f"(load average {os.getloadavg()[0]:.1f}). The RL models decide every `action_repeat` env steps "
+        "(their `config.json`: 5 for PPO and SAC + HER, 10 for SAC) and hold the action in between, so "
+        "their median is a held step and their p99 a network forward pass; MPC and the distilled student "
+        "compute every step. The speed-up column divides medians per env step.",
         "",
         report.to_markdown(),
         "### Against MPC",
