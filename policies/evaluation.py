@@ -230,15 +230,28 @@ def count_violations(
     xs = x[1:]
     lim, qd_max = np.asarray(cfg.u_max, float), np.asarray(p.qd_max, float)
     applied = np.asarray(applied, dtype=float).reshape(-1, 3)
-    bad = np.any(np.abs(applied) > lim * (1 + 1e-12), axis=1)
+    bad = np.any(np.abs(applied) > lim * (1 + LIMIT_ROUND_OFF), axis=1)
     bad |= np.any(xs[:, :3] < np.asarray(p.q_min), axis=1) | np.any(xs[:, :3] > np.asarray(p.q_max), axis=1)
     bad |= np.any(np.abs(xs[:, 3:]) > qd_max, axis=1)
     if contacts is not None and len(contacts):
         bad |= np.any(np.asarray(contacts).reshape(-1, 3) != 0, axis=1)
     if cfg.dynamics == "accel":
-        demand = x[:-1, 3:] + applied * float(cfg.dt)
-        bad |= np.any(np.abs(demand) > qd_max * (1 + 1e-12), axis=1)
+        bad |= speed_demand_exceeded(x[:-1, 3:], applied, qd_max, float(cfg.dt))
     return int(np.sum(bad))
+
+
+#: Relative round-off allowed on a limit before a step counts as beyond it: a command clipped onto the
+#: limit (``clip_speed_demand``) lands on it to the last bit or one ulp over, which is no saturation.
+LIMIT_ROUND_OFF = 1e-12
+
+
+def speed_demand_exceeded(qd: FloatArray, applied: FloatArray, qd_max: FloatArray, dt: float) -> FloatArray:
+    """Per step (T,): some accel-model command asked a joint for more than its speed limit,
+    |q̇_k + u_k dt| > q̇_max (beyond :data:`LIMIT_ROUND_OFF`). ``qd`` (T, 3) true rates before each
+    command (rad/s, rad/s, m/s), ``applied`` (T, 3) the commands (rad/s², rad/s², m/s²), ``qd_max``
+    (3,), ``dt`` s."""
+    demand = np.asarray(qd, dtype=float) + np.asarray(applied, dtype=float) * dt
+    return np.asarray(np.any(np.abs(demand) > np.asarray(qd_max) * (1 + LIMIT_ROUND_OFF), axis=1))
 
 
 @dataclass

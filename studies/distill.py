@@ -39,6 +39,8 @@ FloatArray = NDArray[np.float64]
 
 #: Seed offsets of the goal suites (BC, each DAgger round, validation) so they never overlap.
 _BC_SEED, _DAGGER_SEED, _VAL_SEED = 1_000_000, 2_000_000, 3_000_000
+
+
 @dataclass(frozen=True)
 class DistillConfig:
     """Distillation settings.

@@ -26,7 +26,8 @@ The target (:func:`meets_target`) is >= 95 % success and zero violations of any 
 The report is data + one renderer: the study's rows go through :func:`studies.report.markdown_table`.
 
 Policies are registered names (:mod:`policies.registry`) or ``learned:PATH`` (a model file or folder,
-or a shipped model's name such as ``learned:ppo``, loaded by ``policies.learned.LearnedPolicy.load``).
+or a shipped model's name such as ``learned:ppo``, loaded by ``policies.learned.LearnedPolicy.from_env``
+as a user loads it: the distilled student behind its speed shield).
 Adding a policy to a finished study and running it again computes only the new policy's cells.
 """
 
@@ -44,7 +45,7 @@ import gymnasium as gym
 import numpy as np
 
 from policies.base import FloatArray
-from policies.evaluation import EpisodeRecord, random_suite, run_episode, summarize
+from policies.evaluation import EpisodeRecord, random_suite, run_episode, speed_demand_exceeded, summarize
 from reachboom_gym.config import split_observation
 from reachboom_gym.plotting import save_figure
 from studies.report import Column, markdown_table, pivot
@@ -279,9 +280,7 @@ def make_study_policy(spec: str, env: Any) -> Any:
             raise ValueError(
                 f"policy {spec!r} needs policies.learned (the learned-policies work), which is not installed"
             ) from None
-        from policies.base import env_config
-
-        return LearnedPolicy.load(spec.split(":", 1)[1], env_config(env).u_max)
+        return LearnedPolicy.from_env(env, spec.split(":", 1)[1])  # the user's path: shield and all
     from policies.registry import make_policy
 
     return make_policy(spec, env)
@@ -370,7 +369,8 @@ def violation_kinds(
         ``left_range`` (a joint at a hard stop or beyond its range), ``first_range_step`` (1-based
         step of the first, or None), ``over_speed`` (some |qd| > qd_max), ``peak_speed_ratio``
         (max |qd_i| / qd_max_i after the start), ``speed_demand`` (some command asked for
-        |qd + u dt| > qd_max from the true rate), ``violation_steps`` (steps with any of these or a
+        |qd + u dt| > qd_max from the true rate, :func:`policies.evaluation.speed_demand_exceeded`),
+        ``violation_steps`` (steps with any of these or a
         flag of the env; a requested action beyond the actuator limit is the harness's count).
     """
     xs = np.asarray(states, dtype=float)
@@ -383,8 +383,7 @@ def violation_kinds(
     bad_speed = ratio > 1.0
     bad_demand = np.zeros(len(nxt), dtype=bool)
     if applied is not None and dt is not None and len(applied):
-        demand = xs[:-1, 3:] + np.asarray(applied, dtype=float) * dt
-        bad_demand = np.any(np.abs(demand) > vmax, axis=1)
+        bad_demand = speed_demand_exceeded(xs[:-1, 3:], np.asarray(applied, dtype=float), vmax, dt)
     steps = np.flatnonzero(bad_range)
     any_bad = int(np.sum(bad_range | bad_speed | bad_demand))
     return {

@@ -114,3 +114,20 @@ def test_policies_take_the_goal_env_dict_observation() -> None:
     np.testing.assert_allclose(a_batch[1], a_flat)
     with pytest.raises(ValueError, match="'observation' entry"):
         pol.predict({"achieved_goal": obs["achieved_goal"], "desired_goal": obs["desired_goal"]})
+
+
+def test_speed_demand_rule_counts_a_command_over_the_limit_not_one_clipped_onto_it() -> None:
+    """The one speed-demand rule of the harness and the robustness study: a command that
+    ``clip_speed_demand`` put on the limit (to round-off) is no saturation; 1e-9 m/s over is."""
+    from policies.base import clip_speed_demand
+    from policies.evaluation import speed_demand_exceeded
+
+    rng = np.random.default_rng(3)
+    qd_max, u_max, dt = np.array([0.3, 0.3, 0.17]), np.array([0.075, 0.075, 0.5]), 0.1
+    qd = rng.uniform(-1.0, 1.0, (500, 3)) * qd_max
+    u = clip_speed_demand(np.sign(rng.standard_normal((500, 3))) * u_max, qd, qd_max, dt, u_max)
+    assert not speed_demand_exceeded(qd, u, qd_max, dt).any()
+    on_limit = np.abs(qd + u * dt) >= qd_max * (1 - 1e-12)
+    assert on_limit.any()  # the sample does put commands on the limit
+    over = u + np.where(qd + u * dt >= 0, 1e-8, -1e-8)
+    assert speed_demand_exceeded(qd, over, qd_max, dt)[np.any(on_limit, axis=1)].all()
