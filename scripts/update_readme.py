@@ -121,9 +121,13 @@ def _torque(results_dir: Path) -> str:
     summary = _load(results_dir, "torque.json")["summary"]["default"]
     scp = ", ".join(f"{g} {_pct(s['rate'])}" for g, s in summary.items())
     cases = "/".join(str(n) for n in sorted({s["cases"] for s in summary.values()}))
+    out = "/".join(str(n) for n in sorted({s.get("out_of_reach", 0) for s in summary.values()}))
     mpc = _load(results_dir, "torque_mpc.json")
     closed = ", ".join(f"{g} {sum(e['success'] for e in eps)} / {len(eps)}" for g, eps in mpc.items())
-    return f"SCP converged on {cases} random tasks: {scp}; MPC at the goal within the limits: {closed}"
+    return (
+        f"SCP converged on the reachable of {cases} random tasks ({out} out of reach at the speed limits): "
+        f"{scp}; MPC at the goal within the limits: {closed}"
+    )
 
 
 def _robustness(results_dir: Path) -> str:
