@@ -150,7 +150,11 @@ def _learned(results_dir: Path) -> str:
     data = _load(results_dir, "learned.json")
     metrics, comp = data["metrics"], data["comparisons"]
     per = ", ".join(f"{n} {_pct(metrics[n]['success_rate'])}" for n in data["training"])
-    fastest = max(data["training"], key=lambda n: comp[n]["compute_speedup_vs_mpc_median"])
+    # the distilled student computes every step (the RL models hold their actions between decisions,
+    # so their per-step medians are held steps): its ratio is the one with a target (issue 19)
+    fastest = "distilled_mpc" if "distilled_mpc" in comp else max(
+        data["training"], key=lambda n: comp[n]["compute_speedup_vs_mpc_median"]
+    )
     speed = f"{comp[fastest]['compute_speedup_vs_mpc_median']:.0f}x faster than SCP-MPC per step"
     bench = results_dir / "benchmark.json"  # the interleaved measurement of scripts/benchmark.py, if any
     rows = json.loads(bench.read_text())["rows"] if bench.is_file() else []
