@@ -129,12 +129,15 @@ def plan_case(planner: Any, x0: FloatArray, xg: FloatArray) -> dict[str, Any]:
     t0 = time.perf_counter()
     res = planner.plan(x0, xg, initial=inverse_dynamics_guess(planner, x0, xg), max_iterations=FIRST_TRY)
     iterations, qps = res.iterations, len(res.qp_times)
+    trace = list(getattr(planner, "last_trace", []))
     if res.status != "converged" and iterations < MAX_ITERATIONS:  # second start: gravity-hold guess
-        res = planner.plan(
+        second = planner.plan(
             x0, xg, initial=gravity_hold_guess(planner, x0), max_iterations=MAX_ITERATIONS - iterations
         )
-        iterations += res.iterations
-        qps += len(res.qp_times)
+        iterations += second.iterations
+        qps += len(second.qp_times)
+        if second.status == "converged":  # else the record keeps the first start's plan and status
+            res, trace = second, list(getattr(planner, "last_trace", []))
     elapsed = time.perf_counter() - t0
     try:
         with np.errstate(all="ignore"):
@@ -148,7 +151,7 @@ def plan_case(planner: Any, x0: FloatArray, xg: FloatArray) -> dict[str, Any]:
     # a necessary condition: each joint covers its distance within the horizon at its speed limit
     qd_max = np.asarray(c.params.qd_max, dtype=float)
     reachable = bool(np.max(np.abs(xg[:3] - x0[:3]) / qd_max) <= c.N * c.dt)
-    ratios = [float(t["ratio"]) for t in getattr(planner, "last_trace", [])[-5:]]
+    ratios = [float(t["ratio"]) for t in trace[-5:]]
     costs = list(res.costs)
     tail = (costs[-6] - costs[-1]) / abs(costs[-1]) if len(costs) >= 6 and costs[-1] != 0 else float("nan")
     return {
@@ -483,7 +486,8 @@ ROW_COLUMNS: list[Column] = [
 
 INTRO = f"""Seeded suite (seed 6): random start/goal pairs holdable with {100 * HOLD_MARGIN:.0f} % of the
 XL430 torques, `lagrangian` model, <= {MAX_ITERATIONS} SCP iterations (linearizations) from the
-inverse-dynamics guess (a gravity-hold restart only gets what an early failure left). Converged = status
+inverse-dynamics guess (a gravity-hold restart only gets what an early failure left, and its plan is
+recorded only if it converges). Converged = status
 `converged` and open-loop re-simulation of the inputs within {RESIM_TOL * 100:g} cm of the planned end
 point; the rate counts the pairs a plan could reach (out of reach: a joint needs longer than the
 horizon N dt = 10 s at its speed limit, where the planner's answer is `goal_not_reached`). Two planner
