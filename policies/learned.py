@@ -129,23 +129,54 @@ def _find_vecnormalize(model_path: Path) -> Path | None:
     return next((c for c in candidates if c.is_file()), None)
 
 
+#: ``studies.training.ActionRepeat``'s default period, env steps per decision (an ``env_wrapper`` entry
+#: that names the wrapper without ``repeat``).
+DEFAULT_ACTION_REPEAT = 5
+
+
+def _wrapper_names(hyperparams: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """(name, kwargs) of each entry of an RL Zoo hyperparameter dict's ``env_wrapper`` list."""
+    wrappers = hyperparams.get("env_wrapper") or []
+    out = []
+    for w in wrappers if isinstance(wrappers, list) else [wrappers]:
+        if isinstance(w, dict):
+            ((name, kwargs),) = w.items()
+            out.append((str(name), dict(kwargs or {})))
+        else:
+            out.append((str(w), {}))
+    return out
+
+
+def action_repeat_of(hyperparams: dict[str, Any]) -> int:
+    """The ``ActionRepeat`` period in an RL Zoo hyperparameter dict's ``env_wrapper`` list (1 if none)."""
+    for name, kwargs in _wrapper_names(hyperparams):
+        if name.endswith("ActionRepeat"):
+            return int(kwargs.get("repeat", DEFAULT_ACTION_REPEAT))
+    return 1
+
+
+def observation_map_of(hyperparams: dict[str, Any]) -> str | None:
+    """``goal_error`` when the ``env_wrapper`` list has ``GoalErrorObservation``, else None."""
+    names = [name for name, _ in _wrapper_names(hyperparams)]
+    return "goal_error" if any(n.endswith("GoalErrorObservation") for n in names) else None
+
+
 def _zoo_wrappers(model_path: Path) -> dict[str, Any]:
     """``action_repeat`` and ``observation`` of a bare SB3 model in an RL Zoo run folder, read from the
-    run's ``<env>/config.yml`` wrapper list (``{}`` when there is none)."""
-    import re
+    run's ``<env>/config.yml`` (RL Zoo's dump of its hyperparameters; ``{}`` when there is none)."""
+    configs = sorted(model_path.parent.glob("*/config.yml"))
+    if not configs:
+        return {}
+    yaml = require("yaml", f"reading the RL Zoo run configuration {configs[0]}")
+    # RL Zoo dumps an OrderedDict of (key, value) pairs: a safe loader that reads that one python tag
+    ZooLoader: Any = type("ZooLoader", (yaml.SafeLoader,), {})
 
-    for cfg in sorted(model_path.parent.glob("*/config.yml")):
-        text = cfg.read_text()
-        out: dict[str, Any] = {}
-        m = re.search(r"ActionRepeat:\s*\n\s*repeat:\s*(\d+)", text)
-        if m:
-            out["action_repeat"] = int(m.group(1))
-        elif "ActionRepeat" in text:
-            out["action_repeat"] = 5  # studies.training.ActionRepeat's default
-        if "GoalErrorObservation" in text:
-            out["observation"] = "goal_error"
-        return out
-    return {}
+    ZooLoader.add_constructor(
+        "tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
+        lambda loader, node: dict(loader.construct_sequence(node, deep=True)[0]),
+    )
+    hyper = yaml.load(configs[0].read_text(), Loader=ZooLoader)  # noqa: S506 (a safe loader)
+    return {"action_repeat": action_repeat_of(hyper), "observation": observation_map_of(hyper)}
 
 
 def sb3_actor(
@@ -345,9 +376,8 @@ class LearnedPolicy(BasePolicy):
             vn = _load_vecnormalize(vn_path) if vn_path is not None else None
             zoo = _zoo_wrappers(p) if observation is None else {}  # a bare model in its run folder
             actor = sb3_actor(model, u_max, vn, observation or zoo.get("observation"))
-            pol = cls(actor, u_max, name or p.stem, {"source": str(p)})
-            pol.action_repeat = int(zoo.get("action_repeat", 1))
-            return pol
+            repeat = int(zoo.get("action_repeat", 1))
+            return cls(actor, u_max, name or p.stem, {"source": str(p)}, action_repeat=repeat)
         if p.suffix == ".pt":
             module = _load_torch(p)
             bounded = _bounded(module, u_max)

@@ -36,6 +36,9 @@ from stable_baselines3.common.callbacks import (
     ProgressBarCallback,
 )
 
+from policies.learned import DEFAULT_ACTION_REPEAT, action_repeat_of, observation_map_of
+from studies.hyperparams import HYPERPARAMS_DIR
+
 #: Algorithm name -> (rl_zoo3 algorithm, env id, YAML file in ``studies/hyperparams/``).
 ALGORITHMS: dict[str, tuple[str, str, str]] = {
     "ppo": ("ppo", "ReachBoom-v0", "ppo.yml"),
@@ -48,9 +51,6 @@ EVAL_SUITE_SEED = 10_000
 
 #: File (in the run folder) of the VecNormalize statistics saved with ``best_model.zip``.
 BEST_VECNORMALIZE = "best_vecnormalize.pkl"
-
-#: The shipped ``studies/hyperparams`` folder (package data, so an installed wheel has it too).
-HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"  # = studies.hyperparams.HYPERPARAMS_DIR
 
 
 @dataclass(frozen=True)
@@ -163,8 +163,9 @@ class JointStateGoalObservation(gym.ObservationWrapper):
         return {**observation, "observation": observation["observation"][:6]}
 
 
-#: :class:`ActionRepeat`'s default period, env steps per decision.
-DEFAULT_REPEAT = 5
+#: :class:`ActionRepeat`'s default period, env steps per decision (``LearnedPolicy`` reads a run's
+#: wrapper list with the same default).
+DEFAULT_REPEAT = DEFAULT_ACTION_REPEAT
 
 
 def env_steps_taken(venv: Any) -> int:
@@ -190,7 +191,7 @@ class ActionRepeat(gym.Wrapper):
     shipped model's ``config.json``), so evaluation runs on the unwrapped registered env.
     """
 
-    def __init__(self, env: gym.Env, repeat: int = 5) -> None:  # 5 = DEFAULT_REPEAT
+    def __init__(self, env: gym.Env, repeat: int = DEFAULT_REPEAT) -> None:
         if int(repeat) != repeat or repeat < 1:
             raise ValueError(f"repeat must be an integer >= 1, got {repeat!r}")
         super().__init__(env)
@@ -205,19 +206,6 @@ class ActionRepeat(gym.Wrapper):
             if terminated or truncated:
                 break
         return obs, total, terminated, truncated, info
-
-
-def action_repeat_of(hyperparams: dict[str, Any]) -> int:
-    """The ``ActionRepeat`` period in an RL Zoo hyperparameter dict's ``env_wrapper`` list (1 if none)."""
-    wrappers = hyperparams.get("env_wrapper") or []
-    for w in wrappers if isinstance(wrappers, list) else [wrappers]:
-        if isinstance(w, dict):
-            ((name, kwargs),) = w.items()
-            if name.endswith("ActionRepeat"):
-                return int((kwargs or {}).get("repeat", DEFAULT_REPEAT))
-        elif isinstance(w, str) and w.endswith("ActionRepeat"):
-            return DEFAULT_REPEAT
-    return 1
 
 
 class GoalErrorObservation(gym.ObservationWrapper):
@@ -245,16 +233,6 @@ class GoalErrorObservation(gym.ObservationWrapper):
         from policies.learned import goal_error_observation
 
         return goal_error_observation(observation[None, :])[0]
-
-
-def observation_map_of(hyperparams: dict[str, Any]) -> str | None:
-    """``goal_error`` when the ``env_wrapper`` list has :class:`GoalErrorObservation`, else None."""
-    wrappers = hyperparams.get("env_wrapper") or []
-    for w in wrappers if isinstance(wrappers, list) else [wrappers]:
-        name = next(iter(w)) if isinstance(w, dict) else str(w)
-        if name.endswith("GoalErrorObservation"):
-            return "goal_error"
-    return None
 
 
 class SuiteEvalCallback(EvalCallback):

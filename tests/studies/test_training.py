@@ -198,3 +198,34 @@ def test_median_run_takes_the_middle_seed(tmp_path: Path) -> None:
     assert median_run(runs) == runs[0]
     with pytest.raises(ValueError, match="no training run"):
         median_run([tmp_path])
+
+
+@pytest.mark.parametrize(
+    ("wrappers", "expected"),
+    [
+        ([{"studies.training.ActionRepeat": {"repeat": 10}}, "studies.training.GoalErrorObservation"],
+         {"action_repeat": 10, "observation": "goal_error"}),
+        (["studies.training.ActionRepeat"], {"action_repeat": 5, "observation": None}),
+        ([{"gymnasium.wrappers.RescaleAction": {"min_action": -1.0, "max_action": 1.0}}],
+         {"action_repeat": 1, "observation": None}),
+    ],
+)  # fmt: skip
+def test_bare_model_in_a_zoo_run_folder_reads_its_wrappers(
+    tmp_path: Path, wrappers: list, expected: dict
+) -> None:
+    """RL Zoo writes ``<env>/config.yml`` as a YAML OrderedDict (python tag); the loader reads the
+    wrapper list from it with a safe loader, as the training export reads the hyperparameter dict."""
+    from collections import OrderedDict
+
+    import yaml
+
+    from policies.learned import _zoo_wrappers
+
+    (tmp_path / "ReachBoom-v0").mkdir()
+    hyper = OrderedDict([("env_wrapper", wrappers), ("gamma", 0.95), ("policy", "MlpPolicy")])
+    (tmp_path / "ReachBoom-v0" / "config.yml").write_text(yaml.dump(hyper))
+    assert "OrderedDict" in (tmp_path / "ReachBoom-v0" / "config.yml").read_text()
+    assert _zoo_wrappers(tmp_path / "best_model.zip") == expected
+    assert action_repeat_of(dict(hyper)) == expected["action_repeat"]
+    assert observation_map_of(dict(hyper)) == expected["observation"]
+    assert _zoo_wrappers(tmp_path / "nothing_here" / "model.zip") == {}
