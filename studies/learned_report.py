@@ -21,6 +21,7 @@ import numpy as np
 from policies.evaluation import EpisodeRecord, EvaluationReport, evaluate, random_suite
 from policies.learned import MODELS_DIR, LearnedPolicy
 from reachboom_gym.plotting import save_figure
+from studies.report import Column, markdown_table
 
 #: First reset seed of the held-out test suite (training used other seeds; see studies.training and
 #: studies.distill for theirs).
@@ -111,25 +112,24 @@ def training_table(models: Sequence[str]) -> str:
     return head + "\n".join(rows) + "\n"
 
 
+#: Columns of :func:`seeds_table`.
+SEED_COLUMNS: list[Column] = [
+    ("model", "model"), ("seed", "seed"),
+    ("validation success at the checkpoint", "validation_success_at_checkpoint", ".0%"),
+    ("env steps", "env_steps", ","), ("wall time (min)", "wall_time_s", lambda v: f"{v / 60:.1f}"),
+    ("shipped", "shipped"),
+]  # fmt: skip
+
+
 def seeds_table(models: Sequence[str]) -> str:
     """Markdown table of every training seed of each RL model (from its ``config.json`` ``seeds``)."""
-    rows = []
-    for m in models:
-        meta = model_meta(m)
-        for sd in meta.get("seeds", []):
-            shipped = "yes" if sd["seed"] == meta.get("seed") else ""
-            val = sd.get("validation_success_at_checkpoint")
-            rows.append(
-                f"| {m} | {sd['seed']} | {'' if val is None else f'{val:.0%}'} | {sd['env_steps']:,} "
-                f"| {sd['wall_time_s'] / 60:.1f} | {shipped} |"
-            )
-    if not rows:
-        return ""
-    head = (
-        "| model | seed | validation success at the checkpoint | env steps | wall time (min) | shipped |\n"
-        "|---|---|---|---|---|---|\n"
-    )
-    return head + "\n".join(rows) + "\n"
+    rows = [
+        {**sd, "model": m, "shipped": "yes" if sd["seed"] == meta.get("seed") else ""}
+        for m in models
+        for meta in (model_meta(m),)
+        for sd in meta.get("seeds", [])
+    ]
+    return "\n".join(markdown_table(rows, SEED_COLUMNS)) + "\n" if rows else ""
 
 
 def _verdict(name: str, c: dict[str, Any], mpc: dict[str, Any]) -> tuple[list[str], list[str]]:
@@ -163,7 +163,7 @@ def verdict_table(report: EvaluationReport, models: Sequence[str]) -> str:
     if not comp:
         return ""
     mpc = report.metrics["mpc"]
-    lines = ["| policy | beats MPC on | loses to MPC on |", "|---|---|---|"]
+    rows = []
     for name, c in comp.items():
         base = name.removesuffix(SHIELD_SUFFIX)
         if base not in models:
@@ -174,8 +174,9 @@ def verdict_table(report: EvaluationReport, models: Sequence[str]) -> str:
         seeds = meta.get("median_of", 1)
         how = "distillation from MPC" if meta["kind"] != "sb3" else f"{seeds} seed(s) of RL training"
         losses.append(f"needs training ({minutes:.0f} min per model; {how}) and retraining for other limits")
-        lines.append(f"| {name} | {'; '.join(wins) or '-'} | {'; '.join(losses)} |")
-    return "\n".join(lines) + "\n"
+        rows.append({"policy": name, "wins": "; ".join(wins) or "-", "losses": "; ".join(losses)})
+    columns: list[Column] = [("policy", "policy"), ("beats MPC on", "wins"), ("loses to MPC on", "losses")]
+    return "\n".join(markdown_table(rows, columns)) + "\n"
 
 
 def comparisons(report: EvaluationReport) -> dict[str, Any]:
@@ -255,7 +256,8 @@ def aggregate_seeds(
 
 
 def seed_curve_rows(models: Sequence[str]) -> list[dict[str, Any]]:
-    """Rows (model, x kind, x, mean, lo, hi) of every model's aggregated seed curves (those with seeds)."""
+    """Rows (model, x kind, x, mean, lo, hi, seeds) of every model's aggregated seed curves (those with
+    a ``seeds.csv``), for both x kinds (``env_steps``, ``wall_time_s``)."""
     rows: list[dict[str, Any]] = []
     for m in models:
         path = MODELS_DIR / m / "seeds.csv"
@@ -279,9 +281,8 @@ def seed_curve_rows(models: Sequence[str]) -> list[dict[str, Any]]:
     return rows
 
 
-def write_seed_curves_csv(models: Sequence[str], path: str | Path) -> Path:
-    """The aggregated curves (:func:`seed_curve_rows`) as CSV."""
-    rows = seed_curve_rows(models)
+def write_seed_curves_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
+    """The aggregated curves (rows of :func:`seed_curve_rows`) as CSV."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out, "w", newline="") as f:
@@ -292,25 +293,22 @@ def write_seed_curves_csv(models: Sequence[str], path: str | Path) -> Path:
     return out
 
 
-def plot_seed_curves(models: Sequence[str], path: str | Path) -> Path:
-    """PNG: validation success vs env steps and vs wall time, mean and 95 % bootstrap CI across seeds."""
+def plot_seed_curves(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
+    """PNG: validation success vs env steps and vs wall time, mean and 95 % bootstrap CI across seeds
+    (rows of :func:`seed_curve_rows`)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for m in models:
-        path_m = MODELS_DIR / m / "seeds.csv"
-        if not path_m.is_file():
-            continue
-        curves = read_seed_curves(path_m)
+    for m in dict.fromkeys(r["model"] for r in rows):
         for ax, x, scale in ((axes[0], "env_steps", 1.0), (axes[1], "wall_time_s", 1 / 60)):
-            agg = aggregate_seeds(curves, x)
-            (line,) = ax.plot(agg["x"] * scale, 100 * agg["mean"], label=f"{m} (mean of {len(curves)} seeds)")
-            ax.fill_between(
-                agg["x"] * scale, 100 * agg["lo"], 100 * agg["hi"], color=line.get_color(), alpha=0.2
-            )
+            sel = [r for r in rows if r["model"] == m and r["x_kind"] == x]
+            xs = np.array([r["x"] for r in sel]) * scale
+            mean, lo, hi = (100 * np.array([r[k] for r in sel]) for k in ("mean", "ci95_lo", "ci95_hi"))
+            (line,) = ax.plot(xs, mean, label=f"{m} (mean of {sel[0]['seeds']} seeds)")
+            ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.2)
     axes[0].set(xlabel="env steps (0.1 s each)", ylabel="success on validation suite (%)")
     axes[1].set(xlabel="training wall time (min; 2-3 runs shared the 2 cores)", ylabel="success (%)")
     for ax in axes:
@@ -415,8 +413,9 @@ def write_report(
     comp = comparisons(report)
     plot_curves(models, figure_path)
     seeds_png = Path(figure_path).with_name("learned_seed_curves.png")
-    plot_seed_curves(models, seeds_png)
-    write_seed_curves_csv(models, Path(json_path).with_name("learned_seed_curves.csv"))
+    seed_rows = seed_curve_rows(models)  # the bootstrap once, for the figure and its CSV
+    plot_seed_curves(seed_rows, seeds_png)
+    write_seed_curves_csv(seed_rows, Path(json_path).with_name("learned_seed_curves.csv"))
     paper_png = Path(figure_path).with_name("learned_paper_task.png")
     plot_paper_task(models, paper_png)
     report.write(json_path, None)
@@ -426,6 +425,9 @@ def write_report(
     data["training"] = {m: {k: v for k, v in model_meta(m).items() if k != "hyperparams"} for m in models}
     data["machine"] = {"cpu_count": os.cpu_count(), "load_average": list(os.getloadavg())}
     Path(json_path).write_text(json.dumps(data, indent=2, default=str) + "\n")
+    holds = ", ".join(
+        f"{m} {model_meta(m).get('action_repeat', 1)}" for m in models if model_meta(m)["kind"] == "sb3"
+    )
     lines = [
         "## Learned policies vs SCP-MPC",
         "",
@@ -436,9 +438,9 @@ def write_report(
         "any limit, joint-range or joint-speed constraint above zero. Compute is the wall time of one "
         f"`predict` call on this {os.cpu_count()}-core machine, shared with other jobs while measured "
         f"(load average {os.getloadavg()[0]:.1f}). The RL models decide every `action_repeat` env steps "
-        "(their `config.json`: 5 for PPO and SAC + HER, 10 for SAC) and hold the action in between, so "
-        "their median is a held step and their p99 a network forward pass; MPC and the distilled student "
-        "compute every step. The speed-up column divides medians per env step.",
+        f"(their `config.json`: {holds}) and hold the action in between, so their median is a held step "
+        "and their p99 a network forward pass; MPC and the distilled student compute every step. The "
+        "speed-up column divides medians per env step.",
         "",
         report.to_markdown(),
         "### Against MPC",
