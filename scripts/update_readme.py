@@ -152,19 +152,19 @@ def _learned(results_dir: Path) -> str:
     per = ", ".join(f"{n} {_pct(metrics[n]['success_rate'])}" for n in data["training"])
     # the distilled student computes every step (the RL models hold their actions between decisions,
     # so their per-step medians are held steps): its ratio is the one with a target (issue 19)
-    fastest = "distilled_mpc" if "distilled_mpc" in comp else max(
+    model = "distilled_mpc" if "distilled_mpc" in comp else max(
         data["training"], key=lambda n: comp[n]["compute_speedup_vs_mpc_median"]
     )
-    speed = f"{comp[fastest]['compute_speedup_vs_mpc_median']:.0f}x faster than SCP-MPC per step"
+    speed = f"{comp[model]['compute_speedup_vs_mpc_median']:.0f}x faster than SCP-MPC per step"
     bench = results_dir / "benchmark.json"  # the interleaved measurement of scripts/benchmark.py, if any
     rows = json.loads(bench.read_text())["rows"] if bench.is_file() else []
-    name = f"{fastest}: MPC warm step / {fastest} step"
+    name = f"{model}: MPC warm step / {model} step"
     ratio = [r for r in rows if r["suite"] == "learned" and r["name"] == name]
     if ratio:
         speed = f"{ratio[0]['value']:.0f}x less compute per step than SCP-MPC's warm step (benchmark.py)"
     return (
         f"{data['suite']['goals']} held-out goals, success: {per} (SCP-MPC "
-        f"{_pct(metrics['mpc']['success_rate'])}); {fastest} needs {speed}"
+        f"{_pct(metrics['mpc']['success_rate'])}); {model} needs {speed}"
     )
 
 

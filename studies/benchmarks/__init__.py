@@ -9,6 +9,7 @@ Suites measure ratios side by side in one run; none of them lives in the unit te
 from __future__ import annotations
 
 import importlib
+import os
 import pkgutil
 import statistics
 import time
@@ -58,6 +59,12 @@ def time_call(fn: Callable[[], object], repeat: int, warmup: int = 3) -> list[fl
         fn()
         out.append(time.perf_counter() - t0)
     return out
+
+
+def load_avg() -> float:
+    """1-minute load average of this (shared) machine, rounded to 0.01, for a speed row's facts (NaN
+    where the OS has none)."""
+    return round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else float("nan")
 
 
 def median(xs: list[float]) -> float:

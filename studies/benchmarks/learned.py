@@ -11,13 +11,12 @@ is timed on single observations, as a controller would call it. The shipped SB3 
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-from studies.benchmarks import Row, median, percentile, row
+from studies.benchmarks import Row, load_avg, median, percentile, row
 
 
 def _observations(env: object, mpc: object, episodes: int) -> list[list[np.ndarray]]:
@@ -90,7 +89,7 @@ def _run(budget: str) -> list[Row]:
                 learned_times[n] += c + w
                 ratios[n].append(t_ep / median(c + w))
     t_mpc = median(mpc_warm)
-    facts = {"load_avg_1min": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else float("nan")}
+    facts = {"load_avg_1min": load_avg()}
     rows.append(row("learned", "SCP-MPC step (warm), predict", t_mpc * 1e3, "ms", "", None, **facts))
     t_cold = median(mpc_cold)
     rows.append(row("learned", "SCP-MPC step (cold first step), predict", t_cold * 1e3, "ms", "", None))

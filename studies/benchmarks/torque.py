@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 from reachboom_gym.model import GRAVITY_PRESETS, BoomParams, inverse_kinematics, rollout
 from reachboom_gym.model.safety import is_holdable
 from reachboom_gym.plotting import save_figure
-from studies.benchmarks import Row, median, percentile, row
+from studies.benchmarks import Row, load_avg, median, percentile, row
 from studies.report import Column, markdown_table
 
 FloatArray = NDArray[np.float64]
@@ -280,11 +280,6 @@ def run(budget: str) -> list[Row]:
     return rows
 
 
-def _load_avg() -> float:
-    """1-minute load average of this (shared) machine, for the speed rows."""
-    return round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else float("nan")
-
-
 #: The user path every speed row of this suite times (the README's and the env's invitation).
 USER_PATH = 'SCPPlanner.from_env(gym.make("ReachBoomTorque-v0", gravity="mars")).plan(x0, xg)'
 
@@ -344,7 +339,7 @@ def _speed_rows(small: bool) -> list[Row]:
     planners = [(label, user_planner("mars", **kw), target) for label, kw, target in variants]
     times: dict[str, list[float]] = {label: [] for label, _, _ in variants}
     results: dict[str, Any] = {}
-    load0 = _load_avg()
+    load0 = load_avg()
     for label, planner, _ in planners:  # warm-up: build the QP, the CasADi functions
         results[label] = planner.plan(x0, xg)
     for _ in range(reps):  # interleaved, so the shared machine's load hits every variant alike
@@ -392,7 +387,7 @@ def _speed_rows(small: bool) -> list[Row]:
             speedup=t_slow
             / t_user
             * (1.0 if not small else results[""].iterations / max(1, res_slow.iterations)),
-            load_avg_1min=_load_avg(),
+            load_avg_1min=load_avg(),
         )
     )
     rows += _mpc_rows(small)
@@ -444,7 +439,7 @@ def mpc_step_times(steps: int, gravity: str = "mars", freeze_gc: bool = True) ->
 
 
 def _mpc_rows(small: bool) -> list[Row]:
-    load0 = _load_avg()
+    load0 = load_avg()
     steps = mpc_step_times(40 if small else 200)
     med, p99 = median(steps), percentile(steps, 99)
     facts = {"steps": len(steps), "load_avg_1min": load0, "gc": "frozen after setup"}
