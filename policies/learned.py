@@ -278,9 +278,7 @@ class LearnedPolicy(BasePolicy):
         action_repeat: int = 1,
     ) -> None:
         super().__init__(u_max, clip=clip)
-        if int(action_repeat) != action_repeat or action_repeat < 1:
-            raise ValueError(f"action_repeat must be an integer >= 1, got {action_repeat!r}")
-        self.action_repeat = int(action_repeat)
+        self.action_repeat = _action_repeat(action_repeat)
         self._held = np.zeros((0, 3))  # (B, 3) held actions
         self._age = np.zeros(0, dtype=np.int64)  # (B,) env steps since each row's network call
         self.actor = actor
@@ -402,10 +400,7 @@ class LearnedPolicy(BasePolicy):
             observation=meta.get("observation"),
         )
         pol.meta = {**meta, "source": str(folder)}
-        repeat = meta.get("action_repeat", 1)
-        if int(repeat) != repeat or repeat < 1:
-            raise ValueError(f"{cfg_path}: action_repeat must be an integer >= 1, got {repeat!r}")
-        pol.action_repeat = int(repeat)
+        pol.action_repeat = _action_repeat(meta.get("action_repeat", 1), f"{cfg_path}: ")
         return pol
 
     def _reset_index(self, index: int) -> None:
@@ -437,6 +432,13 @@ class LearnedPolicy(BasePolicy):
             return u
         qd_max, dt = self.speed_shield
         return clip_speed_demand(u, obs[:, 3:6], qd_max, dt, self.u_max)
+
+
+def _action_repeat(value: Any, where: str = "") -> int:
+    """``value`` as an action repeat (an integer >= 1), else ValueError (``where`` prefixes it)."""
+    if int(value) != value or value < 1:
+        raise ValueError(f"{where}action_repeat must be an integer >= 1, got {value!r}")
+    return int(value)
 
 
 def _bounded(module: Any, u_max: ArrayLike) -> bool:

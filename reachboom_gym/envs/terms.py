@@ -160,10 +160,6 @@ def ee_speed(q2: float, v0: float, v1: float, v2: float, c1: float, s1: float, c
     return math.sqrt(vx * vx + vy * vy + vz * vz)
 
 
-#: :data:`CONSTRAINT_NAMES` as step_terms fills them (each joint's action, range, speed, demand).
-_CONS_ORDER = CONSTRAINT_NAMES
-
-
 @lru_cache(maxsize=16)
 def _blocks(k: TaskConstants, n: int) -> tuple[NDArray[np.float64], ...]:
     """The task's constants as contiguous (rows, n) blocks for :meth:`ArrayOps.limits` (an operation
@@ -300,8 +296,8 @@ class ArrayOps:
         np.abs(d, out=g[6:9])
         g /= lim
         g -= 1.0
-        cons = dict(zip(_CONS_ORDER, (g[0], g[1], g[2], b[0], b[1], b[2], b[3], b[4], b[5], g[3], g[4], g[5],
-                                      g[6], g[7], g[8]), strict=True))  # fmt: skip
+        rows = (g[0], g[1], g[2], b[0], b[1], b[2], b[3], b[4], b[5], g[3], g[4], g[5], g[6], g[7], g[8])
+        cons = dict(zip(CONSTRAINT_NAMES, rows, strict=True))  # action, lower, upper, speed, demand
         out_of_range = b.max(axis=0) > 0.0
         violation = g.max(axis=0) > 0.0
         violation |= out_of_range
