@@ -42,7 +42,7 @@ def _train(tmp_path: Path, algo: str, extra: list[str]) -> dict[str, object]:
         (
             "sac_her",
             ["--timesteps", "200", "--hyperparams", "n_envs=2", "learning_starts=100", "batch_size=64"],
-        ),  # noqa: E501
+        ),
     ],
 )
 def test_train_each_algorithm_end_to_end(tmp_path: Path, algo: str, extra: list[str]) -> None:
